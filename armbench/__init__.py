@@ -1,0 +1,42 @@
+"""armbench: benchmark learned reaching-motion generators on a point and on a MuJoCo arm.
+
+The public API::
+
+    import armbench
+    ds = armbench.load_dataset()                       # the LASA library (30 shapes)
+    r = armbench.run_trial("linear", "Angle", "push", index=3, sim="kinematic")
+    df = armbench.run(methods="linear", shapes="Angle,Sine", trials=10)
+"""
+
+from armbench.data import Dataset, Shape, Trajectory, load_dataset
+from armbench.errors import ArmbenchError, ConfigError, DataError, MethodError, UnknownNameError
+from armbench.methods import Method, get_method, list_methods, load_method, make_method
+from armbench.scenarios import PROTOCOL_VERSION, draw_params, list_scenarios
+from armbench.trial import TrialKey, TrialResult, run, run_trial
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "PROTOCOL_VERSION",
+    "ArmbenchError",
+    "ConfigError",
+    "DataError",
+    "Dataset",
+    "Method",
+    "MethodError",
+    "Shape",
+    "Trajectory",
+    "TrialKey",
+    "TrialResult",
+    "UnknownNameError",
+    "__version__",
+    "draw_params",
+    "get_method",
+    "list_methods",
+    "list_scenarios",
+    "load_dataset",
+    "load_method",
+    "make_method",
+    "run",
+    "run_trial",
+]

@@ -1,0 +1,271 @@
+"""The ``armbench`` command line: a thin layer over the library functions.
+
+Every command parses its options, builds the configuration and calls the same function a Python
+user calls; nothing is possible only from here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from armbench.errors import ArmbenchError, ConfigError
+
+__all__ = ["main"]
+
+
+def _kv(items: Sequence[str] | None, what: str) -> dict[str, Any]:
+    """Parse repeated ``KEY=VALUE`` options; values are JSON literals, else strings."""
+    out: dict[str, Any] = {}
+    for item in items or ():
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"{what} must look like KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = value
+    return out
+
+
+def _hyper(items: Sequence[str] | None) -> dict[str, dict[str, Any]]:
+    """Parse ``--param METHOD.KEY=VALUE`` into ``{method: {key: value}}``."""
+    out: dict[str, dict[str, Any]] = {}
+    for key, value in _kv(items, "--param").items():
+        method, sep, name = key.rpartition(".")
+        if not sep:
+            raise ConfigError(f"--param must look like METHOD.KEY=VALUE, got {key!r}")
+        out.setdefault(method, {})[name] = value
+    return out
+
+
+def _add_sim_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sim", default="kinematic", choices=("kinematic", "arm"),
+                   help="simulator (default: %(default)s)")
+    p.add_argument("--embodiment", default=None,
+                   help="arm embodiment preset: default, heavy, weak (arm only)")
+    p.add_argument("--ik", default=None, help="differential-IK solver: dls or mink (arm only)")
+    p.add_argument("--override", action="append", metavar="KEY=VALUE",
+                   help="embodiment parameter override, repeatable (arm only)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the parameter draws")
+    p.add_argument("--param", action="append", metavar="METHOD.KEY=VALUE",
+                   help="a method hyper-parameter, repeatable (e.g. dmp.n_basis=30)")
+    p.add_argument("--data", default=None, help="a demonstration set (default: LASA)")
+
+
+def _dataset(args: argparse.Namespace) -> Any:
+    from armbench.data import load_dataset
+
+    return load_dataset(args.data)
+
+
+def cmd_shapes(args: argparse.Namespace) -> int:
+    ds = _dataset(args)
+    print(f"{ds.name}: {len(ds)} shapes, fingerprint {ds.fingerprint}")
+    print(f"{'shape':<18}{'demos':>6}{'dt [ms]':>9}{'span [mm]':>11}{'tau [s]':>9}")
+    for s in ds.values():
+        print(f"{s.name:<18}{len(s.demos):>6}{s.dt * 1e3:>9.3f}{s.span:>11.1f}"
+              f"{s.mean_duration:>9.2f}")
+    return 0
+
+
+def cmd_methods(args: argparse.Namespace) -> int:
+    from armbench.methods import get_method, list_methods
+
+    for name in list_methods():
+        cls = get_method(name)
+        doc = (cls.__doc__ or "").strip().splitlines()
+        params = ", ".join(f"{k}={v!r}" for k, v in cls.hyperparameters().items())
+        print(f"{name:<8} {doc[0] if doc else ''}")
+        if params:
+            print(f"{'':<8}   {params}")
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from armbench.scenarios import SCENARIOS
+
+    for name, text in SCENARIOS.items():
+        print(f"{name:<16} {text}")
+    return 0
+
+
+def cmd_trial(args: argparse.Namespace) -> int:
+    from armbench.measures import MEASURES
+    from armbench.trial import run_trial
+
+    hyper = _hyper(args.param).get(args.method, {})
+    r = run_trial(args.method, args.shape, args.scenario, args.index, sim=args.sim,
+                  seed=args.seed, dataset=_dataset(args), embodiment=args.embodiment, ik=args.ik,
+                  overrides=_kv(args.override, "--override") or None, hyper=hyper)
+    if args.json:
+        print(json.dumps({"key": vars(r.key), "status": r.status, "reason": r.reason,
+                          "params": r.params, "measures": r.measures, "events": r.events},
+                         default=float, indent=2))
+        return 0
+    key = r.key
+    print(f"trial  {key.method} / {key.shape} / {key.scenario} #{key.index}  sim={key.sim}"
+          + (f" embodiment={key.embodiment} ik={key.ik}" if key.sim == "arm" else "")
+          + f"  seed={key.seed}  protocol={key.protocol}")
+    print(f"status {r.status}" + (f" ({r.reason})" if r.reason else ""))
+    print("params " + ", ".join(f"{k}={_fmt(v)}" for k, v in r.params.items()))
+    for k, v in r.events.items():
+        print(f"event  {k} = {_fmt(v)}")
+    for k, info in MEASURES.items():
+        print(f"  {k:<16}{_fmt(r.measures.get(k, math.nan)):>12} {info.unit}")
+    if args.out:
+        _save_trajectory(r, Path(args.out))
+        print(f"trajectory written to {args.out}")
+    return 0
+
+
+def _save_trajectory(r: Any, path: Path) -> None:
+    import numpy as np
+
+    if r.trajectory is None:
+        raise ConfigError("the trial failed before moving: there is no trajectory to write")
+    tr = r.trajectory
+    table = np.column_stack([tr.t, tr.pos, tr.vel, r.target_path])
+    np.savetxt(path, table, delimiter=",", header="t,x,y,vx,vy,target_x,target_y", comments="")
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def summary_table(df: Any) -> Any:
+    """Medians of the main measures per method × scenario, with counts of failures."""
+    import pandas as pd
+
+    g = df.groupby(["method", "scenario"], sort=False)
+    out = pd.DataFrame({
+        "trials": g.size(),
+        "failed": g["status"].apply(lambda s: int((s == "failed").sum())),
+        "timed_out": g["status"].apply(lambda s: int((s == "timed_out").sum())),
+        "reached": g["reached"].mean(),
+        "path_rmse": g["path_rmse"].median(),
+        "target_error": g["target_error"].median(),
+        "speed_r2": g["speed_r2"].median(),
+        "duration_error": g["duration_error"].median(),
+        "jerk": g["jerk"].median(),
+        "compute_ms": g["compute_ms"].median(),
+    })
+    return out
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from armbench.trial import run
+
+    df = run(methods=args.methods, shapes=args.shapes, scenarios=args.scenarios,
+             trials=args.trials, seed=args.seed, sim=args.sim, dataset=_dataset(args),
+             embodiment=args.embodiment, ik=args.ik,
+             overrides=_kv(args.override, "--override") or None, hyper=_hyper(args.param),
+             progress=not args.quiet)
+    _print_summary(df)
+    if args.out:
+        _write_table(df, Path(args.out))
+        print(f"{len(df)} rows written to {args.out}")
+    return 0
+
+
+def _print_summary(df: Any) -> None:
+    import pandas as pd
+
+    with pd.option_context("display.width", 160, "display.max_columns", 20,
+                           "display.float_format", "{:.3g}".format):
+        print(summary_table(df).to_string())
+
+
+def _write_table(df: Any, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".parquet":
+        df.to_parquet(path, index=False)
+    elif path.suffix == ".csv":
+        df.to_csv(path, index=False)
+    else:
+        raise ConfigError(f"--out {path}: use a .csv or .parquet file name")
+
+
+def cmd_quick(args: argparse.Namespace) -> int:
+    """The main job of ``make run``."""
+    from armbench.trial import run
+
+    print("armbench quick: the linear baseline on every shape and scenario "
+          f"({args.trials} trials each, {args.sim} simulator)")
+    df = run(methods="linear", trials=args.trials, sim=args.sim, progress=not args.quiet)
+    _print_summary(df)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="armbench",
+        description="Benchmark learned reaching-motion generators (LASA, Lemme et al. 2015) "
+                    "on a kinematic point and a MuJoCo two-link arm.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("shapes", help="list the shapes of the data set")
+    p.add_argument("--data", default=None, help="a demonstration set (default: LASA)")
+    p.set_defaults(func=cmd_shapes)
+
+    p = sub.add_parser("methods", help="list the registered methods and their hyper-parameters")
+    p.set_defaults(func=cmd_methods)
+
+    p = sub.add_parser("scenarios", help="list the perturbation scenarios")
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("trial", help="run one trial and print its parameters and measures")
+    p.add_argument("--method", default="linear", help="registered name or module:Class")
+    p.add_argument("--shape", default="Angle", help="shape name (see `armbench shapes`)")
+    p.add_argument("--scenario", default="none", help="none, start, push, continuous-push, "
+                                                      "moving-target")
+    p.add_argument("--index", type=int, default=0, help="trial index k (reference demo k mod 7)")
+    _add_sim_options(p)
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--out", default=None, help="write the realized trajectory to this CSV")
+    p.set_defaults(func=cmd_trial)
+
+    p = sub.add_parser("run", help="run methods × shapes × scenarios × trials")
+    p.add_argument("--methods", default="linear", help="comma-separated names (default: linear)")
+    p.add_argument("--shapes", default="all", help="comma-separated shape names (default: all)")
+    p.add_argument("--scenarios", default="all", help="comma-separated scenarios (default: all)")
+    p.add_argument("--trials", type=int, default=100, help="trials per scenario and shape")
+    _add_sim_options(p)
+    p.add_argument("--out", default=None, help="write the rows to a .csv or .parquet file")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("quick", help="the main job of `make run`: a quick benchmark")
+    p.add_argument("--trials", type=int, default=10, help="trials per scenario and shape")
+    p.add_argument("--sim", default="kinematic", choices=("kinematic", "arm"))
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_quick)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``armbench`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ArmbenchError as exc:
+        print(f"armbench: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("armbench: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,281 @@
+"""The method contract, the registry of methods, and loading a user's method.
+
+SPEC §3. A method learns from the demonstrations of one shape, then answers velocity queries for
+a batch of K independent motions::
+
+    method.fit(shape)                      # learn from shape.demos
+    method.reset(start, target)            # start K motions; start, target: (K, 2) [mm]
+    v = method.velocity(x, target, t)      # x, target: (K, 2) [mm]; t [s] -> v: (K, 2) [mm/s]
+    done = method.finished(x, target, t)   # optional: (K,) bool
+
+Any object with ``fit``, ``reset`` and ``velocity`` is a method: it needs nothing from armbench.
+:class:`Method` is a convenience base class that adds hyper-parameters, a seed and saving/loading
+of fitted parameters in a safe format (a ``.npz`` of arrays plus JSON, never pickle).
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import json
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from armbench.data import Shape
+from armbench.errors import ConfigError, MethodError, UnknownNameError
+
+__all__ = [
+    "Method",
+    "MethodLike",
+    "get_method",
+    "list_methods",
+    "load_method",
+    "make_method",
+    "method_name",
+    "register",
+]
+
+#: Format tag of saved trained modules; bump when the layout changes.
+MODULE_FORMAT = "armbench-module/1"
+
+
+@runtime_checkable
+class MethodLike(Protocol):
+    """What the benchmark needs of a method (SPEC §3)."""
+
+    def fit(self, shape: Shape) -> Any: ...
+
+    def reset(self, start: np.ndarray, target: np.ndarray) -> Any: ...
+
+    def velocity(self, x: np.ndarray, target: np.ndarray, t: float) -> np.ndarray: ...
+
+
+class Method:
+    """Base class for armbench's own methods (a user's method need not derive from it).
+
+    Subclasses declare their hyper-parameters as keyword arguments of ``__init__`` with defaults,
+    store them as attributes of the same name, keep fitted parameters in attributes listed in
+    ``state_keys``, and implement :meth:`fit`, :meth:`reset` and :meth:`velocity`.
+
+    Attributes:
+        name: the registry name.
+        state_keys: attributes holding the fitted parameters (numpy arrays or JSON values).
+    """
+
+    name: ClassVar[str] = ""
+    state_keys: ClassVar[tuple[str, ...]] = ()
+
+    def fit(self, shape: Shape) -> Method:
+        raise NotImplementedError
+
+    def reset(self, start: np.ndarray, target: np.ndarray) -> None:
+        """Start a batch of motions. start, target: (K, 2) [mm]. Stateless methods ignore it."""
+
+    def velocity(self, x: np.ndarray, target: np.ndarray, t: float) -> np.ndarray:
+        raise NotImplementedError
+
+    # ----------------------------------------------------------------- hyper-parameters
+    @classmethod
+    def hyperparameters(cls) -> dict[str, Any]:
+        """The constructor's keywords and their defaults."""
+        sig = inspect.signature(cls.__init__)
+        return {
+            n: p.default
+            for n, p in sig.parameters.items()
+            if n != "self" and p.default is not inspect.Parameter.empty
+        }
+
+    def get_params(self) -> dict[str, Any]:
+        """The hyper-parameters this instance was built with (JSON-serializable)."""
+        return {k: getattr(self, k) for k in self.hyperparameters()}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"
+
+    # ----------------------------------------------------------------- saving
+    def save(self, path: str | Path) -> Path:
+        """Write the fitted method to ``path`` (a ``.npz``: arrays plus a JSON header).
+
+        The file holds only arrays and JSON; :func:`load_method` reads it without unpickling.
+        """
+        path = Path(path)
+        meta: dict[str, Any] = {
+            "format": MODULE_FORMAT,
+            "method": self.name,
+            "params": self.get_params(),
+            "json": {},
+        }
+        arrays: dict[str, np.ndarray] = {}
+        for key in self.state_keys:
+            value = getattr(self, key, None)
+            if isinstance(value, np.ndarray):
+                arrays[f"state.{key}"] = value
+            elif isinstance(value, list | tuple) and value and isinstance(value[0], np.ndarray):
+                for i, a in enumerate(value):
+                    arrays[f"list.{key}.{i:04d}"] = a
+                meta["json"][key] = {"__list_of_arrays__": len(value)}
+            else:
+                meta["json"][key] = _jsonable(value)
+        arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        tmp = path.with_name(path.name + ".tmp")
+        with tmp.open("wb") as fh:
+            np.savez(fh, **arrays)
+        tmp.replace(path)
+        return path
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+def load_method(path: str | Path) -> Method:
+    """Read a trained module written by :meth:`Method.save` (arrays and JSON only, no pickle).
+
+    Raises:
+        MethodError: the file is missing, truncated, corrupted or not an armbench module.
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            files = {k: npz[k] for k in npz.files}
+    except FileNotFoundError:
+        raise MethodError(f"{path}: no such trained-module file") from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise MethodError(f"{path}: not a readable trained-module file ({exc})") from None
+    try:
+        meta = json.loads(files.pop("__meta__").tobytes().decode())
+        fmt, name, params = meta["format"], meta["method"], meta["params"]
+    except (KeyError, ValueError, UnicodeDecodeError, TypeError):
+        raise MethodError(f"{path}: not an armbench trained module (no valid header)") from None
+    if fmt != MODULE_FORMAT:
+        raise MethodError(f"{path}: module format {fmt!r}, this armbench reads {MODULE_FORMAT!r}")
+    try:
+        method = get_method(name)(**params)
+    except UnknownNameError as exc:
+        raise MethodError(f"{path}: {exc}") from None
+    except TypeError as exc:
+        raise MethodError(f"{path}: hyper-parameters do not fit method {name!r} ({exc})") from None
+    for key in method.state_keys:
+        if f"state.{key}" in files:
+            setattr(method, key, files[f"state.{key}"])
+        elif key in meta["json"]:
+            value = meta["json"][key]
+            if isinstance(value, dict) and "__list_of_arrays__" in value:
+                n = int(value["__list_of_arrays__"])
+                try:
+                    value = [files[f"list.{key}.{i:04d}"] for i in range(n)]
+                except KeyError:
+                    raise MethodError(f"{path}: array list {key!r} is incomplete") from None
+            setattr(method, key, value)
+        else:
+            raise MethodError(f"{path}: fitted parameter {key!r} of {name!r} is missing")
+    return method
+
+
+# --------------------------------------------------------------------------- registry
+_REGISTRY: dict[str, type] = {}
+
+
+def register(name: str) -> Callable[[type], type]:
+    """Class decorator: register a method class under ``name``."""
+
+    def deco(cls: type) -> type:
+        cls.name = name
+        _REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def _ensure_loaded() -> None:
+    importlib.import_module("armbench.methods")
+
+
+def list_methods() -> list[str]:
+    """The registered method names, in registration order (``linear`` first)."""
+    _ensure_loaded()
+    return list(_REGISTRY)
+
+
+def get_method(name: str) -> type:
+    """The class of a registered method, or of ``module:Class`` (a user's code).
+
+    Instantiate it with its hyper-parameters as keywords: ``get_method("dmp")(n_basis=30)``.
+
+    Raises:
+        UnknownNameError: no such registered method; the message lists them.
+        MethodError: ``module:Class`` cannot be imported.
+    """
+    if ":" in name:
+        return _import_class(name)
+    _ensure_loaded()
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise UnknownNameError("method", name, _REGISTRY) from None
+
+
+def _import_class(spec: str) -> type:
+    module_name, _, attr = spec.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:
+        raise MethodError(f"cannot import module {module_name!r} for method {spec!r}: {exc}") from exc
+    obj: Any = module
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise MethodError(f"module {module_name!r} has no attribute {attr!r}") from None
+    if not callable(obj):
+        raise MethodError(f"{spec!r} is not a class or factory")
+    return obj
+
+
+def make_method(spec: Any, **hyper: Any) -> Any:
+    """A method instance from a registered name, ``module:Class``, a class, or an instance.
+
+    Args:
+        spec: the method.
+        **hyper: hyper-parameters, passed to the constructor (not allowed with an instance).
+    """
+    if isinstance(spec, str):
+        cls = get_method(spec)
+    elif isinstance(spec, type):
+        cls = spec
+    else:
+        if hyper:
+            raise ConfigError("hyper-parameters cannot be given with a method instance")
+        return spec
+    try:
+        method = cls(**hyper)
+    except TypeError as exc:
+        valid = cls.hyperparameters() if hasattr(cls, "hyperparameters") else {}
+        raise ConfigError(
+            f"bad hyper-parameters for method {method_name(cls)!r}: {exc}; "
+            f"valid: {', '.join(f'{k}={v!r}' for k, v in valid.items()) or 'none'}"
+        ) from None
+    missing = [m for m in ("fit", "reset", "velocity") if not callable(getattr(method, m, None))]
+    if missing:
+        raise MethodError(f"{method_name(cls)!r} lacks the method contract's {', '.join(missing)}")
+    return method
+
+
+def method_name(method: Any) -> str:
+    """The name a method is reported under: its registry name, else ``module:Class``."""
+    cls = method if isinstance(method, type) else type(method)
+    reg = getattr(cls, "name", "")
+    if isinstance(reg, str) and reg and _REGISTRY.get(reg) is cls:
+        return reg
+    return f"{cls.__module__}:{cls.__qualname__}"

@@ -1,0 +1,288 @@
+"""The simulator contract and the lockstep control loop both simulators share (SPEC §3, §4.3).
+
+A simulator takes a fitted method, a shape and a batch of trial set-ups, and returns one
+:class:`Outcome` per trial. All motions of a batch advance together, one vectorized
+``velocity`` call per control step; a motion that has ended is frozen while the others go on.
+A single trial is a batch of one, and a batch gives the same outcomes as its trials run alone.
+
+Subclasses implement four hooks: :meth:`Simulator._begin` (place every motion at its start),
+:meth:`Simulator._observe` (measured positions and velocities), :meth:`Simulator._advance`
+(apply the commanded velocities for one control period, with the perturbations) and,
+optionally, :meth:`Simulator._finish` (extra per-trial events).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from armbench.data import Shape, Trajectory
+from armbench.scenarios import TrialParams
+
+__all__ = [
+    "END_DISTANCE",
+    "END_SPEED",
+    "MAX_SPEED",
+    "TIME_LIMIT_FACTOR",
+    "Outcome",
+    "Simulator",
+    "TrialSetup",
+    "setup_trial",
+]
+
+#: A motion has arrived when the pen tip is within this distance of the target [mm] ...
+END_DISTANCE = 1.0
+#: ... and moves slower than this [mm/s] (SPEC §4.3).
+END_SPEED = 1.0
+#: Time limit, as a multiple of the reference demonstration's duration (SPEC §4.3, our reading).
+TIME_LIMIT_FACTOR = 3.0
+#: A commanded speed above this is "absurdly large" and fails the trial [mm/s].
+MAX_SPEED = 1e4
+
+
+@dataclass(frozen=True)
+class TrialSetup:
+    """Everything a simulator needs to run one trial.
+
+    Attributes:
+        params: the drawn scenario parameters.
+        demo: the reference demonstration.
+        start: where the motion starts, shape (2,) [mm] (displaced for ``start``).
+        target: the target at t = 0, shape (2,) [mm].
+        time_limit: the motion is cut (``timed_out``) at this time [s].
+        settle_after: the motion may not end before this time [s] (the perturbation's end).
+    """
+
+    params: TrialParams
+    demo: Trajectory
+    start: np.ndarray
+    target: np.ndarray
+    time_limit: float
+    settle_after: float
+
+
+def setup_trial(shape: Shape, params: TrialParams) -> TrialSetup:
+    """Derive a trial's start, target and time bounds from its parameters (SPEC §4.1, §4.3).
+
+    Our reading: the time limit is 3× the reference demonstration's duration, plus ``τ_d`` for the
+    two interval scenarios.
+    """
+    demo = shape.demos[params.demo]
+    start = demo.start + (params.displacement if params.scenario == "start" else 0.0)
+    limit = TIME_LIMIT_FACTOR * demo.duration
+    if params.scenario in ("continuous-push", "moving-target"):
+        limit += params.duration
+    interval = params.interval
+    settle = interval[1] if interval else 0.0
+    return TrialSetup(params, demo, np.asarray(start, float), demo.end.copy(), limit, settle)
+
+
+@dataclass
+class Outcome:
+    """What a simulator returns for one trial.
+
+    Attributes:
+        status: ``ok`` (arrived or finished), ``timed_out`` (time limit) or ``failed``.
+        reason: why it failed or timed out ("" when ok).
+        trajectory: the realized path, or None if the trial failed before a second sample.
+        target_path: the target at every sample, shape (N, 2) [mm].
+        call_ms: wall time of each ``velocity`` call divided by the batch size [ms], (N,).
+        events: simulator-specific records (push force, realized displacement, ...).
+    """
+
+    status: str
+    reason: str
+    trajectory: Trajectory | None
+    target_path: np.ndarray
+    call_ms: np.ndarray
+    events: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def final_target(self) -> np.ndarray:
+        """Where the target was at the end [mm], shape (2,)."""
+        return self.target_path[-1]
+
+
+class MethodFailure(Exception):
+    """Internal: the method raised inside a batched call (the batch is re-run one by one)."""
+
+    def __init__(self, where: str, exc: BaseException) -> None:
+        super().__init__(f"{where} raised {type(exc).__name__}: {exc}")
+
+
+class Simulator(ABC):
+    """Runs batches of trials of one fitted method on one shape.
+
+    Attributes:
+        name: ``kinematic`` or ``arm``.
+    """
+
+    name: str = ""
+
+    def config(self) -> dict[str, Any]:
+        """What identifies this simulator's set-up in results (embodiment, IK solver, ...)."""
+        return {"sim": self.name}
+
+    # ---------------------------------------------------------------- hooks
+    @abstractmethod
+    def _begin(self, shape: Shape, setups: Sequence[TrialSetup]) -> Any:
+        """Create the batch state with every motion at rest at its start."""
+
+    @abstractmethod
+    def _observe(self, state: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Measured positions and velocities of every motion, each (K, 2) [mm], [mm/s]."""
+
+    @abstractmethod
+    def _advance(
+        self, state: Any, v: np.ndarray, t: float, active: np.ndarray, target: np.ndarray
+    ) -> None:
+        """Apply commanded velocities ``v`` (K, 2) for one control period starting at ``t``."""
+
+    def _realized_velocity(self, state: Any, v: np.ndarray, t: float) -> np.ndarray:
+        """The velocity to record when :meth:`_observe` measures none: the commanded one."""
+        return v
+
+    def _finish(self, state: Any, k: int, setup: TrialSetup) -> dict[str, Any]:
+        """Per-trial events for motion ``k`` once the batch is done."""
+        return {}
+
+    def _target_velocity(self, state: Any, setups: Sequence[TrialSetup], t: float) -> np.ndarray:
+        """How fast each target moves during the control period from ``t`` [mm/s], (K, 2)."""
+        out = np.zeros((len(setups), 2))
+        for k, s in enumerate(setups):
+            if s.params.scenario == "moving-target":
+                t0, t1 = s.params.interval  # type: ignore[misc]
+                if t0 <= t < t1:
+                    out[k] = s.params.push_velocity
+        return out
+
+    # ---------------------------------------------------------------- the loop
+    def simulate(self, method: Any, shape: Shape, setups: Sequence[TrialSetup]) -> list[Outcome]:
+        """Run the trials of ``setups`` in lockstep with ``method`` (already fitted on ``shape``).
+
+        A method that raises during a batch has each of its trials re-run alone, so that the
+        failure is pinned to the trials that cause it and the others are unaffected.
+        """
+        setups = list(setups)
+        if not setups:
+            return []
+        try:
+            return self._simulate_batch(method, shape, setups)
+        except MethodFailure as exc:
+            if len(setups) == 1:
+                return [_failed(setups[0], str(exc))]
+        return [self.simulate(method, shape, [s])[0] for s in setups]
+
+    def _simulate_batch(
+        self, method: Any, shape: Shape, setups: list[TrialSetup]
+    ) -> list[Outcome]:
+        K, dt = len(setups), shape.dt
+        start = np.array([s.start for s in setups])
+        target = np.array([s.target for s in setups])
+        limits = np.array([s.time_limit for s in setups])
+        settle = np.array([s.settle_after for s in setups])
+        n_max = int(math.ceil(limits.max() / dt)) + 1
+        try:
+            method.reset(start.copy(), target.copy())
+        except Exception as exc:
+            raise MethodFailure("reset", exc) from exc
+        has_finished = callable(getattr(method, "finished", None))
+        state = self._begin(shape, setups)
+
+        pos = np.empty((n_max, K, 2))
+        vel = np.empty((n_max, K, 2))
+        tgt = np.empty((n_max, K, 2))
+        call_ms = np.empty((n_max, K))
+        length = np.zeros(K, dtype=int)  # samples recorded per motion
+        active = np.ones(K, dtype=bool)
+        status = np.array(["ok"] * K, dtype=object)
+        reason = np.array([""] * K, dtype=object)
+
+        for step in range(n_max):
+            t = step * dt
+            x, xdot = self._observe(state)
+            tic = time.perf_counter()
+            try:
+                v = method.velocity(x.copy(), target.copy(), t)
+            except Exception as exc:
+                raise MethodFailure("velocity", exc) from exc
+            elapsed = (time.perf_counter() - tic) * 1e3 / K
+            v, bad = _check_velocity(v, K)
+            done = np.zeros(K, dtype=bool)
+            if has_finished:
+                try:
+                    done = np.asarray(method.finished(x.copy(), target.copy(), t), bool)
+                    done = np.broadcast_to(done, (K,))
+                except Exception as exc:
+                    raise MethodFailure("finished", exc) from exc
+            idx = np.flatnonzero(active)
+            pos[step, idx], tgt[step, idx], call_ms[step, idx] = x[idx], target[idx], elapsed
+            realized = xdot if xdot is not None else self._realized_velocity(state, v, t)
+            vel[step, idx] = realized[idx]
+            length[idx] += 1
+            for k in idx:
+                if bad[k]:
+                    status[k], reason[k] = "failed", f"t={t:.3f}s: {bad[k]}"
+            failed_now = active & (status == "failed")
+            settled = t + 1e-12 >= settle
+            arrived = (np.linalg.norm(x - target, axis=1) < END_DISTANCE) & (
+                np.linalg.norm(vel[step], axis=1) < END_SPEED
+            )
+            ended = active & settled & (arrived | done)
+            timed = active & ~ended & ~failed_now & (t + 1e-12 >= limits)
+            status[timed] = "timed_out"
+            for k in np.flatnonzero(timed):
+                reason[k] = f"time limit {limits[k]:.3f} s reached before the target"
+            active &= ~(ended | timed | failed_now)
+            if not active.any():
+                break
+            v = np.where(active[:, None], v, 0.0)
+            self._advance(state, v, t, active, target)
+            target = target + dt * self._target_velocity(state, setups, t) * active[:, None]
+
+        outcomes = []
+        for k, s in enumerate(setups):
+            n = length[k]
+            traj = None
+            if n >= 2:
+                t_k = np.arange(n) * dt
+                traj = Trajectory(t_k, pos[:n, k], vel[:n, k])
+            elif status[k] == "ok":
+                status[k], reason[k] = "failed", "the motion ended before a second sample"
+            events = self._finish(state, k, s) if status[k] != "failed" else {}
+            outcomes.append(
+                Outcome(str(status[k]), str(reason[k]), traj, tgt[:n, k].copy(),
+                        call_ms[:n, k].copy(), events)
+            )
+        return outcomes
+
+
+def _check_velocity(v: Any, K: int) -> tuple[np.ndarray, list[str]]:
+    """Validate a method's answer; returns the (K, 2) float array and a reason per bad row."""
+    bad = [""] * K
+    try:
+        arr = np.asarray(v)
+    except Exception:
+        return np.zeros((K, 2)), ["velocity is not an array"] * K
+    if arr.shape != (K, 2):
+        return np.zeros((K, 2)), [f"velocity has shape {arr.shape}, expected ({K}, 2)"] * K
+    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        return np.zeros((K, 2)), [f"velocity has dtype {arr.dtype}, expected float"] * K
+    arr = arr.astype(float, copy=False)
+    finite = np.isfinite(arr).all(axis=1)
+    speed = np.linalg.norm(np.where(finite[:, None], arr, 0.0), axis=1)
+    for k in np.flatnonzero(~finite):
+        bad[k] = "velocity is NaN or infinite"
+    for k in np.flatnonzero(finite & (speed > MAX_SPEED)):
+        bad[k] = f"velocity {speed[k]:.3g} mm/s exceeds the limit of {MAX_SPEED:.0f} mm/s"
+    return np.where(finite[:, None], arr, 0.0), bad
+
+
+def _failed(setup: TrialSetup, reason: str) -> Outcome:
+    return Outcome("failed", reason, None, setup.target[None].copy(), np.zeros(0), {})
