@@ -5,13 +5,22 @@ The public API::
     import armbench
     ds = armbench.load_dataset()                       # the LASA library (30 shapes)
     r = armbench.run_trial("linear", "Angle", "push", index=3, sim="kinematic")
-    df = armbench.run(methods="linear", shapes="Angle,Sine", trials=10)
+    df = armbench.run(methods="linear", shapes="Angle,Sine", trials=10)      # serial
+    df = armbench.sweep(methods="linear", trials=10, out="runs/demo")         # parallel, resumable
 """
+
+import os as _os
+
+# Headless by default: with no display, MuJoCo (and dm_control) render through EGL.
+if "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY"):
+    _os.environ["MUJOCO_GL"] = "egl"
+    _os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 from armbench.data import Dataset, Shape, Trajectory, load_dataset
 from armbench.errors import ArmbenchError, ConfigError, DataError, MethodError, UnknownNameError
 from armbench.methods import Method, get_method, list_methods, load_method, make_method
 from armbench.scenarios import PROTOCOL_VERSION, draw_params, list_scenarios
+from armbench.sweep import read_results, sweep
 from armbench.trial import TrialKey, TrialResult, run, run_trial
 
 __version__ = "0.1.0"
@@ -37,6 +46,8 @@ __all__ = [
     "load_dataset",
     "load_method",
     "make_method",
+    "read_results",
     "run",
     "run_trial",
+    "sweep",
 ]

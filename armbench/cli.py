@@ -162,18 +162,36 @@ def summary_table(df: Any) -> Any:
     return out
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    from armbench.trial import run
+def _limits(args: argparse.Namespace) -> Any:
+    from armbench.sweep import Limits
 
-    df = run(methods=args.methods, shapes=args.shapes, scenarios=args.scenarios,
-             trials=args.trials, seed=args.seed, sim=args.sim, dataset=_dataset(args),
-             embodiment=args.embodiment, ik=args.ik,
-             overrides=_kv(args.override, "--override") or None, hyper=_hyper(args.param),
-             progress=not args.quiet)
+    return Limits(trial_seconds=args.trial_timeout, fit_seconds=args.fit_timeout,
+                  memory_mb=args.worker_memory)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from armbench.sweep import sweep
+
+    df = sweep(methods=args.methods, shapes=args.shapes, scenarios=args.scenarios,
+               trials=args.trials, sim=args.sim, embodiment=args.embodiment, ik=args.ik,
+               seed=args.seed, out=args.out, workers=args.workers, dask=args.dask,
+               batch_size=args.batch_size, data=args.data, hyper=_hyper(args.param),
+               overrides=_kv(args.override, "--override") or None, modules=args.modules,
+               save_trajectories=args.save_trajectories, limits=_limits(args),
+               progress=not args.quiet)
     _print_summary(df)
-    if args.out:
-        _write_table(df, Path(args.out))
-        print(f"{len(df)} rows written to {args.out}")
+    failed = int((df["status"] == "failed").sum())
+    print(f"\n{len(df)} trials ({failed} failed) in {args.out}; "
+          f"`armbench report {args.out}` makes the report, "
+          f"`armbench export {args.out} -o results.parquet` the table")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from armbench.sweep import export
+
+    path = export(args.run_dir, args.output, args.format)
+    print(f"written {path}")
     return 0
 
 
@@ -183,16 +201,6 @@ def _print_summary(df: Any) -> None:
     with pd.option_context("display.width", 160, "display.max_columns", 20,
                            "display.float_format", "{:.3g}".format):
         print(summary_table(df).to_string())
-
-
-def _write_table(df: Any, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix == ".parquet":
-        df.to_parquet(path, index=False)
-    elif path.suffix == ".csv":
-        df.to_csv(path, index=False)
-    else:
-        raise ConfigError(f"--out {path}: use a .csv or .parquet file name")
 
 
 def cmd_quick(args: argparse.Namespace) -> int:
@@ -235,15 +243,48 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="write the realized trajectory to this CSV")
     p.set_defaults(func=cmd_trial)
 
-    p = sub.add_parser("run", help="run methods × shapes × scenarios × trials")
-    p.add_argument("--methods", default="linear", help="comma-separated names (default: linear)")
+    p = sub.add_parser("run", help="run (or resume) a sweep into a run directory")
+    p.add_argument("--methods", default="all",
+                   help="comma-separated registered names or module:Class (default: all)")
     p.add_argument("--shapes", default="all", help="comma-separated shape names (default: all)")
     p.add_argument("--scenarios", default="all", help="comma-separated scenarios (default: all)")
     p.add_argument("--trials", type=int, default=100, help="trials per scenario and shape")
-    _add_sim_options(p)
-    p.add_argument("--out", default=None, help="write the rows to a .csv or .parquet file")
+    p.add_argument("--sim", default="arm", help="arm, kinematic or both: arm,kinematic "
+                                                "(default: %(default)s)")
+    p.add_argument("--embodiment", default="default", help="arm embodiment preset(s): default, "
+                                                           "heavy, weak (comma-separated)")
+    p.add_argument("--ik", default="dls", help="IK solver(s): dls, mink (comma-separated)")
+    p.add_argument("--override", action="append", metavar="KEY=VALUE",
+                   help="embodiment parameter override, repeatable")
+    p.add_argument("--seed", default="0", help="seed(s) of the parameter draws (comma-separated)")
+    p.add_argument("--param", action="append", metavar="METHOD.KEY=VALUE",
+                   help="a method hyper-parameter, repeatable (e.g. dmp.n_basis=30)")
+    p.add_argument("--data", default=None, help="a demonstration set (default: LASA)")
+    p.add_argument("--out", default="runs/default", help="run directory (default: %(default)s); "
+                                                         "an existing one is resumed")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all "
+                                                             "cores)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="run on a Dask scheduler at ADDRESS, or `local` for a LocalCluster")
+    p.add_argument("--batch-size", type=int, default=64, help="motions per lockstep batch")
+    p.add_argument("--modules", default=None, help="reuse trained modules from this folder")
+    p.add_argument("--save-trajectories", action="store_true",
+                   help="store every realized trajectory in the run directory")
+    p.add_argument("--trial-timeout", type=float, default=300.0,
+                   help="seconds one trial (or one batch) may take before its worker is killed")
+    p.add_argument("--fit-timeout", type=float, default=900.0,
+                   help="seconds fitting one method on one shape may take")
+    p.add_argument("--worker-memory", type=float, default=1536.0,
+                   help="MiB of memory a worker may use before it is killed")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("export", help="write a run directory's results to Parquet or CSV")
+    p.add_argument("run_dir", help="the run directory")
+    p.add_argument("-o", "--output", required=True, help="output file (.parquet or .csv)")
+    p.add_argument("--format", choices=("parquet", "csv"), default=None,
+                   help="default: from the output file's suffix")
+    p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("quick", help="the main job of `make run`: a quick benchmark")
     p.add_argument("--trials", type=int, default=10, help="trials per scenario and shape")

@@ -187,7 +187,7 @@ class Simulator(ABC):
         target = np.array([s.target for s in setups])
         limits = np.array([s.time_limit for s in setups])
         settle = np.array([s.settle_after for s in setups])
-        n_max = int(math.ceil(limits.max() / dt)) + 1
+        n_max = math.ceil(limits.max() / dt) + 1
         try:
             method.reset(start.copy(), target.copy())
         except Exception as exc:
@@ -195,10 +195,10 @@ class Simulator(ABC):
         has_finished = callable(getattr(method, "finished", None))
         state = self._begin(shape, setups)
 
-        pos = np.empty((n_max, K, 2))
-        vel = np.empty((n_max, K, 2))
-        tgt = np.empty((n_max, K, 2))
-        call_ms = np.empty((n_max, K))
+        pos = np.zeros((n_max, K, 2))
+        vel = np.zeros((n_max, K, 2))
+        tgt = np.zeros((n_max, K, 2))
+        call_ms = np.zeros((n_max, K))
         length = np.zeros(K, dtype=int)  # samples recorded per motion
         active = np.ones(K, dtype=bool)
         status = np.array(["ok"] * K, dtype=object)

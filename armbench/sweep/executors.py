@@ -1,0 +1,285 @@
+"""Executors: where tasks run. Local worker processes, or a Dask distributed cluster.
+
+One mechanism serves both: a :class:`Supervisor` owns one child process and runs tasks in it,
+watching the child for a hang (a deadline), for death (its sentinel) and for memory (its resident
+size). A batch that fails that way is re-run trial by trial, so only the trials that cause the
+fault fail, with the reason; the others give the rows they would have given in any batch.
+
+- :class:`LocalExecutor` runs one supervisor per worker thread in this process.
+- :class:`DaskExecutor` runs each task on a Dask worker, which supervises its own child the same
+  way (so a method that kills its process kills the child, never the Dask worker).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import threading
+import time
+import traceback
+from collections.abc import Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing.connection import wait
+from typing import Any
+
+from armbench.errors import ConfigError
+from armbench.sweep.plan import FitTask, TrialTask
+
+__all__ = ["DaskExecutor", "Limits", "LocalExecutor", "Supervisor", "make_executor"]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What a task may take before its worker is killed.
+
+    Attributes:
+        trial_seconds: wall time one trial may take alone; a batch gets the same budget, and
+            a batch that exceeds it is re-run trial by trial [s].
+        fit_seconds: wall time fitting one method on one shape may take [s].
+        memory_mb: resident memory a worker process may reach [MiB].
+    """
+
+    trial_seconds: float = 300.0
+    fit_seconds: float = 900.0
+    memory_mb: float = 1536.0
+
+    def __post_init__(self) -> None:
+        for name in ("trial_seconds", "fit_seconds", "memory_mb"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
+
+
+def _child_main(conn: Any) -> None:
+    """The loop of a worker process: receive a task, run it, send the result."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from armbench.sweep.worker import run_task
+
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        try:
+            conn.send(("ok", run_task(task)))
+        except Exception as exc:  # an armbench bug or a bad task, not a method's fault
+            conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+
+
+def _rss_mb(pid: int) -> float:
+    try:
+        with open(f"/proc/{pid}/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+class TaskFault(Exception):
+    """A task's child process hung, died or grew too large."""
+
+
+class Supervisor:
+    """Runs tasks in one supervised child process (restarted after a fault).
+
+    Args:
+        limits: the task limits.
+        context: the multiprocessing start method (``spawn`` by default: a clean interpreter).
+    """
+
+    def __init__(self, limits: Limits, context: str = "spawn") -> None:
+        self.limits = limits
+        self.ctx = mp.get_context(context)
+        self.proc: Any = None
+        self.conn: Any = None
+
+    def _start(self) -> None:
+        parent, child = self.ctx.Pipe()
+        self.proc = self.ctx.Process(target=_child_main, args=(child,), daemon=True,
+                                     name="armbench-worker")
+        self.proc.start()
+        child.close()
+        self.conn = parent
+
+    def _kill(self) -> None:
+        if self.proc is not None:
+            self.proc.kill()
+            self.proc.join(5)
+            self.conn.close()
+        self.proc = self.conn = None
+
+    def close(self) -> None:
+        if self.proc is not None and self.proc.is_alive():
+            try:
+                self.conn.send(None)
+                self.proc.join(2)
+            except OSError:
+                pass
+        self._kill()
+
+    def _attempt(self, task: FitTask | TrialTask) -> Any:
+        """Run a task once; raises :class:`TaskFault` on hang, death or memory."""
+        if self.proc is None or not self.proc.is_alive():
+            self._kill()
+            self._start()
+        budget = self.limits.fit_seconds if isinstance(task, FitTask) else self.limits.trial_seconds
+        deadline = time.monotonic() + budget
+        self.conn.send(task)
+        while True:
+            ready = wait([self.conn, self.proc.sentinel], timeout=0.2)
+            if self.conn in ready:
+                try:
+                    status, payload = self.conn.recv()
+                except (EOFError, OSError):
+                    status, payload = "died", None
+                if status == "ok":
+                    return payload
+                if status == "error":
+                    raise RuntimeError(f"armbench worker error: {payload}")
+            if self.proc.sentinel in ready or not self.proc.is_alive():
+                self.proc.join(1)
+                code = self.proc.exitcode
+                self._kill()
+                how = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+                raise TaskFault(f"the worker process died ({how}) while running the method")
+            if time.monotonic() > deadline:
+                self._kill()
+                what = "fitting" if isinstance(task, FitTask) else "the trial"
+                raise TaskFault(f"{what} exceeded the time limit of {budget:g} s "
+                                "(the method hangs or is too slow); its worker was killed")
+            rss = _rss_mb(self.proc.pid)
+            if rss > self.limits.memory_mb:
+                self._kill()
+                raise TaskFault(f"the worker exceeded the memory limit of "
+                                f"{self.limits.memory_mb:g} MiB ({rss:.0f} MiB); it was killed")
+
+    def run(self, task: FitTask | TrialTask) -> dict[str, Any]:
+        """Run a task; a fault fails only the trials that cause it (each re-run alone)."""
+        try:
+            return self._attempt(task)
+        except TaskFault as fault:
+            if isinstance(task, FitTask):
+                return {"status": "failed", "reason": str(fault), "seconds": float("nan"),
+                        "source": "fitted"}
+            if task.size == 1:
+                from armbench.sweep.worker import failed_rows
+
+                return {"rows": failed_rows(task, str(fault)), "trajectories": []}
+        parts = [self.run(single) for single in task.split()]
+        return {"rows": [r for p in parts for r in p["rows"]],
+                "trajectories": [t for p in parts for t in p["trajectories"]]}
+
+
+class LocalExecutor:
+    """Worker processes on this machine, one supervisor each.
+
+    Args:
+        workers: how many processes (default: all cores).
+        limits: task limits.
+    """
+
+    name = "local"
+
+    def __init__(self, workers: int | None = None, limits: Limits | None = None) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        if self.workers < 1:
+            raise ConfigError(f"workers must be >= 1, got {self.workers}")
+        self.limits = limits or Limits()
+        self._local = threading.local()
+        self._all: list[Supervisor] = []
+        self._lock = threading.Lock()
+        self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="armbench-supervisor")
+
+    def _supervisor(self) -> Supervisor:
+        sup = getattr(self._local, "sup", None)
+        if sup is None:
+            sup = self._local.sup = Supervisor(self.limits)
+            with self._lock:
+                self._all.append(sup)
+        return sup
+
+    def _run(self, task: Any) -> Any:
+        return self._supervisor().run(task)
+
+    def map(self, tasks: Iterable[Any]) -> Iterator[tuple[Any, Any]]:
+        """Run tasks, yielding ``(task, result)`` as they finish (in any order)."""
+        futures = {self._pool.submit(self._run, t): t for t in tasks}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        for sup in self._all:
+            sup.close()
+
+
+_DASK_SUPERVISOR: dict[str, Supervisor] = {}
+_DASK_LOCK = threading.Lock()
+
+
+def _dask_run(task: Any, limits: Limits) -> Any:
+    """Runs on a Dask worker: the task goes to this worker's supervised child process."""
+    name = threading.current_thread().name
+    # Dask's worker processes are daemonic, and multiprocessing refuses children to those; the
+    # supervisor kills and reaps its child itself, so the flag's protection is not needed here.
+    mp.current_process()._config["daemon"] = False  # type: ignore[attr-defined]
+    with _DASK_LOCK:
+        sup = _DASK_SUPERVISOR.setdefault(name, Supervisor(limits))
+    return sup.run(task)
+
+
+class DaskExecutor:
+    """Tasks on a Dask distributed cluster.
+
+    Args:
+        address: a scheduler address (``tcp://host:8786``), or ``local`` to start a
+            :class:`distributed.LocalCluster` of ``workers`` single-threaded processes.
+        workers: processes of the local cluster.
+        limits: task limits.
+    """
+
+    name = "dask"
+
+    def __init__(self, address: str, workers: int | None = None,
+                 limits: Limits | None = None) -> None:
+        from distributed import Client, LocalCluster
+
+        self.limits = limits or Limits()
+        self.cluster = None
+        if address == "local":
+            self.cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                                        threads_per_worker=1, processes=True,
+                                        dashboard_address=None, silence_logs=40)
+            self.client = Client(self.cluster)
+        else:
+            try:
+                self.client = Client(address, timeout=30)
+            except OSError as exc:
+                raise ConfigError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+
+    def map(self, tasks: Iterable[Any]) -> Iterator[tuple[Any, Any]]:
+        from distributed import as_completed as dask_completed
+
+        tasks = list(tasks)
+        if not tasks:
+            return
+        futures = self.client.map(_dask_run, tasks, limits=self.limits, pure=False)
+        index = {f.key: t for f, t in zip(futures, tasks, strict=True)}
+        for fut in dask_completed(futures):
+            yield index[fut.key], fut.result()
+
+    def close(self) -> None:
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def make_executor(workers: int | None = None, dask: str | None = None,
+                  limits: Limits | None = None) -> LocalExecutor | DaskExecutor:
+    """The local executor, or the Dask one when ``dask`` is an address or ``local``."""
+    if dask:
+        return DaskExecutor(dask, workers, limits)
+    return LocalExecutor(workers, limits)
+
+

@@ -1,0 +1,111 @@
+"""Planning a sweep: the trial keys it holds, and the tasks (fits and batches) that run them."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from armbench.scenarios import PROTOCOL_VERSION
+from armbench.sweep.config import SimConfig, SweepConfig
+
+__all__ = ["FitTask", "MethodSpec", "TrialTask", "module_file", "plan_trials"]
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """How a worker builds a method: a registered name / ``module:Class``, or a Python object.
+
+    Attributes:
+        name: the name the method's results are stored under.
+        ref: a registered name or ``module:Class`` (None when ``obj`` is given).
+        obj: a method class or instance given from Python (sent to workers by pickling).
+        hyper: hyper-parameters for the constructor.
+    """
+
+    name: str
+    ref: str | None = None
+    obj: Any = None
+    hyper: tuple[tuple[str, Any], ...] = ()
+
+
+def safe_name(name: str) -> str:
+    """A file-name-safe version of a method or shape name (no separators, no ``..``)."""
+    cleaned = re.sub(r"[^A-Za-z0-9_.-]", "_", name).lstrip(".")
+    return cleaned or "_"
+
+
+def module_file(modules_dir: Any, method: str, shape: str) -> Any:
+    """Where the trained module of ``method`` on ``shape`` lives under ``modules_dir``."""
+    return modules_dir / safe_name(method) / f"{safe_name(shape)}.npz"
+
+
+@dataclass(frozen=True)
+class FitTask:
+    """Fit (or load) one method on one shape and save the trained module."""
+
+    method: MethodSpec
+    shape: str
+    data: str
+    run_modules: str
+    extra_modules: str = ""
+
+    @property
+    def size(self) -> int:
+        return 0
+
+
+@dataclass(frozen=True)
+class TrialTask:
+    """A lockstep batch: trials of one method, shape, simulator set-up and seed."""
+
+    method: MethodSpec
+    shape: str
+    sim: SimConfig
+    seed: int
+    items: tuple[tuple[str, int], ...]  # (scenario, index)
+    data: str
+    run_modules: str
+    extra_modules: str = ""
+    fit_error: str = ""
+    save_trajectories: bool = False
+    limits: dict[str, float] = field(default_factory=dict, compare=False, hash=False)
+
+    @property
+    def size(self) -> int:
+        return len(self.items)
+
+    def split(self) -> list[TrialTask]:
+        """One task per trial (to isolate a failure)."""
+        return [replace(self, items=(item,)) for item in self.items]
+
+    def key(self, scenario: str, index: int) -> tuple:
+        """The store key of one of this task's trials (see ``KEY_COLUMNS``)."""
+        return (self.method.name, self.shape, scenario, int(index), self.sim.sim,
+                self.sim.embodiment, self.sim.ik, int(self.seed), PROTOCOL_VERSION)
+
+
+def plan_trials(
+    cfg: SweepConfig,
+    specs: list[MethodSpec],
+    done: set[tuple],
+    batch_size: int,
+    *,
+    run_modules: str,
+    extra_modules: str = "",
+    fit_errors: dict[tuple[str, str], str] | None = None,
+) -> Iterator[TrialTask]:
+    """The trial tasks still to run, batched, grouped by method and shape (for fit reuse)."""
+    fit_errors = fit_errors or {}
+    for spec in specs:
+        for shape in cfg.shapes:
+            for sim in cfg.sims:
+                for seed in cfg.seeds:
+                    proto = TrialTask(spec, shape, sim, seed, (), cfg.data, run_modules,
+                                      extra_modules, fit_errors.get((spec.name, shape), ""),
+                                      cfg.save_trajectories)
+                    todo = [(sc, i) for sc in cfg.scenarios for i in range(cfg.trials)
+                            if proto.key(sc, i) not in done]
+                    for lo in range(0, len(todo), batch_size):
+                        yield replace(proto, items=tuple(todo[lo : lo + batch_size]))
