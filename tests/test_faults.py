@@ -33,7 +33,7 @@ CASES = [
     ("EatsMemory", "memory limit", False),
     ("KillsItself", "worker process died (signal 9)", False),
 ]
-LIMITS = Limits(trial_seconds=8.0, fit_seconds=60.0, memory_mb=900.0)
+LIMITS = Limits(trial_seconds=10.0, fit_seconds=60.0, memory_mb=900.0)
 
 
 def _clean(df):

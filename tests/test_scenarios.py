@@ -49,7 +49,7 @@ def test_push_timing_and_duration(lasa):
     ps = _draws(shape, "push", n=1000)
     assert all(p.duration == PUSH_DURATION for p in ps)
     tp = np.array([p.t_p for p in ps])
-    assert 0 <= tp.min() and tp.max() <= shape.mean_duration
+    assert tp.min() >= 0 and tp.max() <= shape.mean_duration
 
 
 def test_directions_are_unit_and_cover_the_circle(lasa):

@@ -264,17 +264,23 @@ class Simulator(ABC):
 
 
 def _check_velocity(v: Any, K: int) -> tuple[np.ndarray, list[str]]:
-    """Validate a method's answer; returns the (K, 2) float array and a reason per bad row."""
-    bad = [""] * K
+    """Validate a method's answer; returns the (K, 2) float array and a reason per bad row.
+
+    An answer of the wrong shape or type cannot be pinned to one motion of the batch: it raises
+    :class:`MethodFailure`, and the batch is re-run trial by trial.
+    """
     try:
         arr = np.asarray(v)
-    except Exception:
-        return np.zeros((K, 2)), ["velocity is not an array"] * K
+    except Exception as exc:
+        raise MethodFailure("velocity", TypeError(f"returned no array ({exc})")) from exc
     if arr.shape != (K, 2):
-        return np.zeros((K, 2)), [f"velocity has shape {arr.shape}, expected ({K}, 2)"] * K
+        raise MethodFailure("velocity", ValueError(f"velocity has shape {arr.shape}, "
+                                                   f"expected ({K}, 2)"))
     if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
-        return np.zeros((K, 2)), [f"velocity has dtype {arr.dtype}, expected float"] * K
+        raise MethodFailure("velocity", TypeError(f"velocity has dtype {arr.dtype}, "
+                                                  "expected float"))
     arr = arr.astype(float, copy=False)
+    bad = [""] * K
     finite = np.isfinite(arr).all(axis=1)
     speed = np.linalg.norm(np.where(finite[:, None], arr, 0.0), axis=1)
     for k in np.flatnonzero(~finite):

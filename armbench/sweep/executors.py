@@ -50,11 +50,16 @@ class Limits:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
 
 
+#: How long a new worker process may take to start (import armbench) [s].
+START_SECONDS = 300.0
+
+
 def _child_main(conn: Any) -> None:
     """The loop of a worker process: receive a task, run it, send the result."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from armbench.sweep.worker import run_task
 
+    conn.send(("ready", None))  # imports done: the parent's task clocks start from here
     while True:
         try:
             task = conn.recv()
@@ -101,6 +106,10 @@ class Supervisor:
         self.proc.start()
         child.close()
         self.conn = parent
+        # wait for the child's imports, so that they do not count against a task's time limit
+        if not parent.poll(START_SECONDS) or parent.recv() != ("ready", None):
+            self._kill()
+            raise RuntimeError(f"an armbench worker process did not start in {START_SECONDS} s")
 
     def _kill(self) -> None:
         if self.proc is not None:
