@@ -4,35 +4,43 @@ Lemme, Neumann, Reinhart, Steil, "Neural learning of vector fields for encoding 
 systems", Neurocomputing 141, 2014; Neumann, Lemme, Steil, "Neural learning of stable dynamical
 systems based on data-driven Lyapunov candidates", IROS 2013 (SPEC §8, METHODS.md "NiVF").
 
-Notation (all in target-relative coordinates, so a moving target is followed without refitting):
+Notation (target-relative coordinates, so a moving target is followed without refitting):
 
 =========  ==================================================================================
 ``e``      ``x − target`` [mm]
 ``s``      the input scale: the largest distance of any demonstration sample from the target [mm]
 ``u``      ``e / s``, the normalized state (the demonstrations lie in the unit disc)
-``h(u)``   ``tanh(W_in u + b)``, the ``R`` hidden units; ``W_in`` (R, 2), ``b`` (R,) fixed
+``h(u)``   ``tanh(W_in u + b)``, the ``R`` hidden units; ``W_in`` (R, 2) and ``b`` (R,) fixed
 ``f(u)``   ``W_out h(u)``, the normalized velocity ``u̇`` [1/s]; ``W_out`` (2, R) is learned
 ``ė``      ``s · f(e / s)`` [mm/s], the velocity the method returns
-``V``      ``uᵀu``, the Lyapunov candidate (Lemme 2014)
+``V``      ``uᵀPu``, the Lyapunov candidate: ``P = I`` (Lemme 2014, the default) or fitted
+``δ, δ₀``  guaranteed convergence rates [1/s], away from and near the target
+``ρ``      the radius (in units of ``s``) of the neighbourhood of the target where ``δ₀`` applies
 =========  ==================================================================================
 
 Learning is one quadratic program in the ``2R`` entries of ``W_out``: ridge regression of the
 demonstrations' normalized velocities on their hidden states, subject to
 
 * ``W_out h(0) = 0``: the target is a fixed point;
-* ``uᵀ f(u) ≤ −δ ‖u‖²`` at constraint points ``u_c`` that fill the disc ``‖u‖ ≤ region``
-  (twice the demonstrations' reach by default). With ``V = uᵀu`` this is ``V̇ ≤ −2δ V``: where it
-  holds, the distance to the target shrinks at least as ``exp(−δ t)``, so the margin ``δ`` [1/s] is
-  a guaranteed convergence *rate*, not only a sign — the motion cannot crawl into the target;
-* ``dᵀ J d ≤ −δ`` for unit directions ``d``, with ``J = W_out diag(h'(0)) W_in`` the Jacobian at
-  the target: the same rate for the linearization, which holds the field's behaviour at the target
-  itself, where the sampled constraints above vanish.
+* ``½∇V(u)ᵀ f(u) = (P u)ᵀ f(u) ≤ −m(u)``, ``m(u) = V(u) (δ + (δ₀ − δ) exp(−‖u‖²/ρ²))``, at
+  constraint points ``u_c`` that fill the disc ``‖u‖ ≤ region`` (twice the demonstrations' reach
+  by default) and at the demonstration samples. This is ``V̇ ≤ −2 (δ …) V``: where it holds,
+  ``√V`` shrinks at least as ``exp(−δ t)`` (``exp(−δ₀ t)`` near the target), so the margin is a
+  guaranteed convergence *rate*, not only a sign, and the motion cannot crawl into the target.
+  (A constant margin ``−δ`` as in Lemme 2014 cannot hold near the target: ``f(0) = 0`` makes
+  ``∇Vᵀf`` vanish there quadratically. Scaling the margin with ``V`` is our choice.)
+* ``(P d)ᵀ J d ≤ −δ₀ dᵀPd`` for 36 unit directions ``d``, with ``J = W_out diag(h'(0)) W_in`` the
+  Jacobian at the target: the same rate for the linearization, which governs the last millimetre,
+  where the sampled constraints above vanish.
 
-Sampled constraints do not prove the inequality between the samples, so fitting checks it on a
-denser grid (and by integrating the field from a ring of starts around the demonstrations) and adds
-the points where it fails as constraints, for up to ``refine_rounds`` rounds (METHODS.md). Outside
-the disc ``‖u‖ ≤ region`` nothing is constrained: starts farther than ``region · s`` from the target
-have no guarantee.
+Sampled constraints do not prove the inequality between the samples (METHODS.md), so fitting
+checks it on a grid eight times denser (plus rings close to the target) and integrates the field
+as the benchmark does (explicit Euler at the shape's ``dt``) from the demonstrations' starts and
+from rings of starts around them; points where the check fails, and points along motions that miss
+the end rule (1 mm, 1 mm/s, 3 × the shortest demonstration, SPEC §4.3), become constraints — the
+latter with a margin that doubles every round — for up to ``refine_rounds`` rounds. What the last
+round leaves is recorded in ``fit_info``. Outside the disc ``‖u‖ ≤ region`` nothing is constrained:
+starts farther than ``region · s`` from the target have no guarantee.
 """
 
 from __future__ import annotations
@@ -46,29 +54,41 @@ from armbench.data import Shape
 from armbench.errors import ConfigError, MethodError
 from armbench.methods.base import Method, register
 
-__all__ = ["NiVF", "default_qp_solver"]
+__all__ = ["LYAPUNOV_CANDIDATES", "QP_SOLVERS", "NiVF", "default_qp_solver", "fit_quadratic_candidate"]
 
 #: QP back-ends in order of preference; the first one ``qpsolvers`` has installed is used.
 QP_SOLVERS = ("daqp", "quadprog", "clarabel", "proxqp", "osqp")
 
+#: Lyapunov candidates: ``quadratic`` is ``V = uᵀu`` (Lemme 2014); ``learned`` is ``V = uᵀPu``
+#: with ``P`` fitted to the demonstrations (a quadratic data-driven candidate, Neumann 2013).
+LYAPUNOV_CANDIDATES = ("quadratic", "learned")
+
 _GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
 
 
-def default_qp_solver() -> str:
-    """The first installed back-end of :data:`QP_SOLVERS`.
+def default_qp_solver(requested: str | None = None) -> str:
+    """The QP back-end to use: ``requested`` if installed, else the first installed of :data:`QP_SOLVERS`.
 
     Raises:
-        MethodError: ``qpsolvers`` has none of them.
+        ConfigError: ``requested`` is not an installed ``qpsolvers`` back-end.
+        MethodError: ``qpsolvers`` has none of :data:`QP_SOLVERS`.
     """
     import qpsolvers
 
+    installed = list(qpsolvers.available_solvers)
+    if requested is not None:
+        if requested not in installed:
+            raise ConfigError(
+                f"QP solver {requested!r} is not installed for qpsolvers; installed: "
+                f"{', '.join(installed) or 'none'} (or solver=None to pick one)"
+            )
+        return requested
     for name in QP_SOLVERS:
-        if name in qpsolvers.available_solvers:
+        if name in installed:
             return name
     raise MethodError(
         f"NiVF needs one of the QP solvers {', '.join(QP_SOLVERS)} for qpsolvers; installed: "
-        f"{', '.join(qpsolvers.available_solvers) or 'none'}. Install one, e.g. "
-        "`pip install qpsolvers[daqp]`"
+        f"{', '.join(installed) or 'none'}. Install one, e.g. `pip install qpsolvers[daqp]`"
     )
 
 
@@ -91,52 +111,83 @@ def _rings(radii: np.ndarray, n_angles: int, phase: float = 0.0) -> np.ndarray:
 class NiVF(Method):
     """Neurally imprinted vector field: an ELM ``ė = W_out σ(W_in e + b)`` with Lyapunov constraints.
 
+    Stateless and first-order: ``reset`` does nothing, ``velocity`` depends on ``x − target`` only.
+
     Args:
-        n_hidden: ``R``, the number of hidden units. 100 as in Lemme et al. 2014: enough for every
-            LASA shape, and the QP (``2R`` variables) stays small.
-        reg: ridge penalty on ``W_out`` relative to the mean squared normalized velocity error.
-            Small: the constraints, not the penalty, keep the field tame away from the data.
-        delta: ``δ`` [1/s], the guaranteed rate ``d‖e‖/dt ≤ −δ ‖e‖``. ``None`` (the default)
-            sets it from the data: ``δ = ln(2 d₀ / 1 mm) / (3 τ)`` with ``d₀`` the largest start
-            distance and ``τ`` the mean duration — a start twice as far as any demonstration's
-            then comes within 1 mm of the target inside the benchmark's 3 τ limit on the margin
-            alone, while the demonstrations themselves (which approach the target at 4–13 /s)
-            are hardly bent by it.
-        region: the constrained disc's radius in units of ``s`` (the demonstrations' reach).
-        n_constraints: number of constraint points spread evenly over that disc (before the
-            refinement adds more).
-        n_train: number of demonstration samples the regression uses (evenly subsampled).
-        slope: ``(a_min, a_max)``, the range of the hidden units' input slopes in units of
-            ``1 / s``; each unit is a tanh ridge with a random direction, a slope drawn in that
-            range and its transition line through a random point of the constrained disc.
-        refine_rounds: at most this many rounds of adding the constraint points where the check
-            fails.
+        n_hidden: ``R``, the number of hidden units. 100 as in Lemme et al. 2014: enough for the
+            LASA shapes, and the QP (``2R`` variables) stays small.
+        reg: ridge penalty on ``W_out``, relative to the mean squared normalized velocity error
+            [1/s²]. Small: the constraints, not the penalty, keep the field tame away from the data.
+        delta: ``δ`` [1/s], the guaranteed rate away from the target. ``None`` (the default) sets
+            it from the data, ``δ = ln(2 d₀ / 1 mm) / (3 τ)`` with ``d₀`` the largest start distance
+            [mm] and ``τ`` the mean duration [s]: a start twice as far out as any demonstration's
+            then reaches 1 mm within the benchmark's 3 τ on the margin alone, while the
+            demonstrations (mostly much faster) are bent by it as little as possible. Larger
+            values converge faster and follow curved shapes worse.
+        delta_target: ``δ₀`` [1/s], the guaranteed rate near the target (at least ``δ``). LASA
+            demonstrations approach the target at 4–13 /s; 2 /s is half the slowest of them, so it
+            hardly bends them, and it takes the last millimetres, where the end rule also asks for
+            a speed below 1 mm/s, in about a second at worst.
+        target_radius: ``ρ``, where ``δ₀`` holds, in units of ``s`` (0.1: about 3–6 mm on LASA).
+        region: the constrained disc's radius in units of ``s`` (2: the benchmark's displaced
+            starts, up to 3 σ, stay within about 1.3).
+        n_constraints: number of constraint points spread evenly over that disc (Vogel's spiral)
+            before the refinement adds more.
+        n_train: number of demonstration samples the regression uses (evenly subsampled from all
+            7 × 1000).
+        slope: ``(a_min, a_max)``, the range of the hidden units' input slopes (per unit of
+            ``u``): each unit is a tanh ridge with a random direction, a slope drawn uniformly in
+            that range, and its transition line through a random point of the constrained disc
+            (our stand-in for the intrinsic-plasticity tuning of Lemme 2014).
+        refine_rounds: at most this many rounds of adding constraints where the check fails.
         solver: the ``qpsolvers`` back-end; ``None`` picks the first installed of
             :data:`QP_SOLVERS`.
-        seed: seeds ``np.random.default_rng`` for ``W_in`` and ``b`` (the only random draw).
+        lyapunov: the candidate ``V``: ``"quadratic"`` is ``uᵀu`` (Lemme 2014); ``"learned"`` is
+            ``uᵀPu`` with ``P`` fitted so that the demonstrations climb it least (see
+            :func:`fit_quadratic_candidate`) — a simple data-driven candidate after Neumann et al.
+            2013, which lets shapes that swing away from the target be followed more closely.
+        seed: seeds ``np.random.default_rng`` for ``W_in`` and ``b``, the only random draw;
+            fitting is deterministic.
+
+    Attributes:
+        W_in: (R, 2) input weights; b: (R,) biases; W_out: (2, R) learned readout [1/s].
+        P: (2, 2) the Lyapunov candidate's matrix. scale: ``s`` [mm].
+        rate, rate_target: the ``δ`` and ``δ₀`` used [1/s].
+        fit_info: the solver, refinement rounds, constraint count, and what the last check
+            left: ``violations`` (check points short of half the margin) and ``unfinished``
+            (test motions that missed the end rule).
     """
 
-    state_keys = ("W_in", "b", "W_out", "scale", "rate", "fit_info")
+    state_keys = ("W_in", "b", "W_out", "P", "scale", "rate", "rate_target", "fit_info")
 
     def __init__(
         self,
         n_hidden: int = 100,
         reg: float = 1e-4,
         delta: float | None = None,
+        delta_target: float = 2.0,
+        target_radius: float = 0.1,
         region: float = 2.0,
         n_constraints: int = 600,
         n_train: int = 1000,
         slope: tuple[float, float] | list[float] = (1.0, 6.0),
         refine_rounds: int = 8,
         solver: str | None = None,
+        lyapunov: str = "quadratic",
         seed: int = 0,
     ) -> None:
+        if lyapunov not in LYAPUNOV_CANDIDATES:
+            raise ConfigError(f"unknown lyapunov {lyapunov!r}; valid: {', '.join(LYAPUNOV_CANDIDATES)}")
         if int(n_hidden) < 2:
             raise ConfigError(f"n_hidden must be at least 2, got {n_hidden}")
         if not reg >= 0:
             raise ConfigError(f"reg must be non-negative, got {reg}")
         if delta is not None and not delta > 0:
             raise ConfigError(f"delta must be positive [1/s] or None (from the data), got {delta}")
+        if not delta_target > 0:
+            raise ConfigError(f"delta_target must be positive [1/s], got {delta_target}")
+        if not target_radius > 0:
+            raise ConfigError(f"target_radius must be positive, got {target_radius}")
         if not region >= 1.0:
             raise ConfigError(f"region must be at least 1 (the demonstrations' reach), got {region}")
         if int(n_constraints) < 8 or int(n_train) < 8:
@@ -149,18 +200,23 @@ class NiVF(Method):
         self.n_hidden = int(n_hidden)
         self.reg = float(reg)
         self.delta = None if delta is None else float(delta)
+        self.delta_target = float(delta_target)
+        self.target_radius = float(target_radius)
         self.region = float(region)
         self.n_constraints = int(n_constraints)
         self.n_train = int(n_train)
         self.slope = list(slope)
         self.refine_rounds = int(refine_rounds)
         self.solver = solver
+        self.lyapunov = lyapunov
         self.seed = int(seed)
-        self.W_in = np.zeros((0, 2))  # (R, 2) [1/s-normalized input weights]
+        self.W_in = np.zeros((0, 2))  # (R, 2), per unit of u
         self.b = np.zeros(0)  # (R,)
         self.W_out = np.zeros((2, 0))  # (2, R) [1/s]
         self.scale = float("nan")  # s [mm]
         self.rate = float("nan")  # δ [1/s] actually used
+        self.rate_target = float("nan")  # δ₀ [1/s] actually used
+        self.P = np.eye(2)  # (2, 2), V(u) = uᵀPu
         self.fit_info: dict[str, Any] = {}
 
     # ------------------------------------------------------------------------------- network
@@ -180,6 +236,12 @@ class NiVF(Method):
         return self.scale * self._field(e / self.scale)
 
     # ------------------------------------------------------------------------------- fitting
+    def _margin(self, u: np.ndarray) -> np.ndarray:
+        """``m(u) = V(u) (δ + (δ₀ − δ) exp(−‖u‖² / ρ²))`` for points ``u`` (M, 2): shape (M,)."""
+        r2 = np.einsum("md,md->m", u, u)
+        boost = (self.rate_target - self.rate) * np.exp(-r2 / self.target_radius**2)
+        return np.einsum("md,de,me->m", u, self.P, u) * (self.rate + boost)
+
     def fit(self, shape: Shape) -> NiVF:
         """Learn ``W_out`` from the demonstrations of ``shape`` (deterministic)."""
         target = shape.target
@@ -189,9 +251,8 @@ class NiVF(Method):
             raise MethodError(f"shape {shape.name!r}: the demonstrations never leave the target")
         d0 = max(float(np.linalg.norm(p[0])) for p in pos)
         tau = shape.mean_duration
-        self.rate = delta = (
-            self.delta if self.delta is not None else math.log(max(2 * d0, 2.0)) / (3 * tau)
-        )
+        self.rate = self.delta if self.delta is not None else math.log(max(2 * d0, 2.0)) / (3 * tau)
+        self.rate_target = max(self.rate, self.delta_target)
 
         # training pairs (u, u̇), evenly subsampled over all demonstrations
         U = np.concatenate(pos) / s  # (N, 2)
@@ -204,69 +265,134 @@ class NiVF(Method):
         R = self.n_hidden
         angle = rng.uniform(0, 2 * np.pi, R)
         a = rng.uniform(self.slope[0], self.slope[1], R)
-        centre = self.region * np.sqrt(rng.uniform(0, 1, R))[:, None] * _unit(
-            rng.uniform(0, 2 * np.pi, R)
-        )
+        radius = self.region * np.sqrt(rng.uniform(0, 1, R))
+        centre = radius[:, None] * _unit(rng.uniform(0, 2 * np.pi, R))  # (R, 2)
         self.W_in = a[:, None] * _unit(angle)  # (R, 2)
         self.b = -np.einsum("rd,rd->r", self.W_in, centre)  # (R,)
 
+        self.P = np.eye(2) if self.lyapunov == "quadratic" else fit_quadratic_candidate(U, Y)
+
         H = self._hidden(U)  # (N, R)
-        Pb = H.T @ H / len(U) + self.reg * np.eye(R)
-        P = np.kron(np.eye(2), Pb)  # (2R, 2R), variables z = [W_out[0], W_out[1]]
-        q = -np.concatenate([H.T @ Y[:, 0], H.T @ Y[:, 1]]) / len(U)
+        Q = np.kron(np.eye(2), H.T @ H / len(U) + self.reg * np.eye(R))  # (2R, 2R)
+        q = -np.concatenate([H.T @ Y[:, 0], H.T @ Y[:, 1]]) / len(U)  # z = [W_out[0], W_out[1]]
         h0 = np.tanh(self.b)
         A = np.kron(np.eye(2), h0[None])  # (2, 2R): W_out h(0) = 0
-        # Jacobian at the target, J = W_out diag(h'(0)) W_in; dᵀ J d = Σ_ij d_i d_j W_out[i] g_j
+        # Jacobian at the target J = W_out diag(h'(0)) W_in: (Pd)ᵀJd = Σ_i (Pd)_i W_out[i]·(g d)
         g = (1 - h0**2)[:, None] * self.W_in  # (R, 2)
-        dirs = _unit(np.pi * np.arange(36) / 36)  # (36, 2); dᵀJd is even in d
-        G_lin = np.concatenate(
-            [dirs[:, :1] * (g @ dirs.T).T, dirs[:, 1:] * (g @ dirs.T).T], axis=1
-        )  # (36, 2R)
-        h_lin = np.full(len(dirs), -delta)
+        dirs = _unit(np.pi * np.arange(36) / 36)  # (36, 2); (Pd)ᵀJd is even in d
+        gd = dirs @ g.T  # (36, R)
+        Pd = dirs @ self.P  # (36, 2)
+        G_lin = np.concatenate([Pd[:, :1] * gd, Pd[:, 1:] * gd], axis=1)  # (36, 2R)
+        h_lin = -self.rate_target * np.einsum("md,md->m", Pd, dirs)
 
         points = np.concatenate([_sunflower(self.n_constraints, self.region), U])
+        factor = np.ones(len(points))  # margin multiplier per point
         check = np.concatenate(
             [
                 _sunflower(8 * self.n_constraints, self.region, phase=1.0),
-                _rings(np.geomspace(1e-3, 0.1, 12), 24, phase=0.1),
+                _rings(np.geomspace(1e-3, 0.2, 16), 24, phase=0.1),
             ]
         )
-        solver = self.solver or default_qp_solver()
-        info: dict[str, Any] = {"solver": solver, "rounds": 0}
-        for round_ in range(self.refine_rounds + 1):
-            G_pts, h_pts = self._lyapunov_rows(points, delta)
-            z = _solve_qp(P, q, np.vstack([G_pts, G_lin]), np.concatenate([h_pts, h_lin]), A,
-                          solver, shape.name)
-            self.W_out = z.reshape(2, R)
-            bad = self._violations(check, delta)
-            info["rounds"] = round_
-            if not len(bad) and round_ < self.refine_rounds:
-                stuck = self._failed_starts(shape, target)
-                if not len(stuck):
-                    break
-                bad = stuck
-            if round_ == self.refine_rounds:
-                break
-            points = np.concatenate([points, bad])
-        info["n_constraints"] = int(len(points))
-        info["violations"] = int(len(self._violations(check, delta)))
+        solver = default_qp_solver(self.solver)
+        info: dict[str, Any] = {"solver": solver}
         self.fit_info = info
+        for round_ in range(self.refine_rounds + 1):
+            G_pts, h_pts = self._lyapunov_rows(points, factor)
+            G = np.vstack([G_pts, G_lin])
+            h = np.concatenate([h_pts, h_lin])
+            self.W_out = _solve_qp(Q, q, G, h, A, solver, shape.name).reshape(2, R)
+            bad = self._violations(check)
+            stuck = self._unfinished(shape)
+            info["rounds"] = round_
+            if round_ == self.refine_rounds or not (len(bad) or len(stuck)):
+                break
+            # where the check fails, demand the margin; along the paths of motions that miss
+            # the end rule, demand a margin that doubles with every round (up to 16×)
+            points = np.concatenate([points, bad, stuck])
+            boost = min(2.0 ** (round_ + 1), 16.0)
+            factor = np.concatenate([factor, np.ones(len(bad)), np.full(len(stuck), boost)])
+        info["n_constraints"] = len(points)
+        info["violations"] = len(bad)
+        info["unfinished"] = int(len(stuck) // _STALL_POINTS)
         return self
 
-    def _lyapunov_rows(self, u: np.ndarray, delta: float) -> tuple[np.ndarray, np.ndarray]:
-        """Rows ``G z ≤ h`` of ``uᵀ W_out h(u) ≤ −δ ‖u‖²`` for points ``u`` (M, 2)."""
+    def _lyapunov_rows(self, u: np.ndarray, factor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rows ``G z ≤ h`` of ``(P u)ᵀ W_out h(u) ≤ −factor · m(u)`` for points ``u`` (M, 2)."""
         Hc = self._hidden(u)  # (M, R)
-        G = np.concatenate([u[:, :1] * Hc, u[:, 1:] * Hc], axis=1)  # (M, 2R)
-        return G, -delta * np.einsum("md,md->m", u, u)
+        Pu = u @ self.P  # (M, 2), ½∇V
+        G = np.concatenate([Pu[:, :1] * Hc, Pu[:, 1:] * Hc], axis=1)  # (M, 2R)
+        return G, -factor * self._margin(u)
 
-    def _violations(self, u: np.ndarray, delta: float, tol: float = 0.5) -> np.ndarray:
-        """Points of ``u`` (M, 2) where ``uᵀ f(u) > −tol · δ ‖u‖²``: the margin is half lost."""
-        lhs = np.einsum("md,md->m", u, self._field(u))
-        return u[lhs > -tol * delta * np.einsum("md,md->m", u, u)]
+    def _violations(self, u: np.ndarray, tol: float = 0.5) -> np.ndarray:
+        """Points of ``u`` (M, 2) where ``(P u)ᵀ f(u) > −tol · m(u)``: half the margin is lost."""
+        lhs = np.einsum("md,md->m", u @ self.P, self._field(u))
+        return u[lhs > -tol * self._margin(u)]
 
-    def _failed_starts(self, shape: Shape, target: np.ndarray) -> np.ndarray:
-        """Integrate from a ring of starts; the normalized points where unfinished motions end."""
-        return np.zeros((0, 2))
+    def _unfinished(self, shape: Shape) -> np.ndarray:
+        """Points on the paths of motions that miss the benchmark's end rule, normalized.
+
+        Integrates the field with explicit Euler at ``shape.dt`` for three times the shortest
+        demonstration from the demonstrations' starts and from rings of starts at 1 and 1.4
+        times the demonstrations' reach; a motion finishes when it is within 1 mm of the target
+        with a speed below 1 mm/s (SPEC §4.3). Returns ``_STALL_POINTS`` points spread along
+        each unfinished path, shape (M, 2).
+        """
+        s = self.scale
+        starts = np.concatenate(
+            [
+                np.array([d.start - shape.target for d in shape.demos]) / s,
+                _rings(np.array([1.0, 1.4]), 48),
+            ]
+        )
+        starts = starts[np.linalg.norm(starts, axis=1) <= self.region]
+        n = int(np.ceil(3 * min(d.duration for d in shape.demos) / shape.dt))
+        u = starts.copy()  # (K, 2)
+        active = np.arange(len(u))  # motions not yet finished
+        path = np.empty((n, *u.shape))
+        for i in range(n):
+            v = self._field(u[active])
+            path[i] = u
+            finished = (np.linalg.norm(u[active], axis=1) * s < 1.0) & (np.linalg.norm(v, axis=1) * s < 1.0)
+            active, v = active[~finished], v[~finished]
+            if not len(active):
+                return np.zeros((0, 2))
+            u[active] += shape.dt * v
+        pick = np.linspace(0, n - 1, _STALL_POINTS).round().astype(int)
+        return path[pick][:, active].transpose(1, 0, 2).reshape(-1, 2)
+
+
+#: points of an unfinished path that the refinement adds as constraints
+_STALL_POINTS = 10
+
+
+def fit_quadratic_candidate(U: np.ndarray, Y: np.ndarray, max_ratio: float = 5.0) -> np.ndarray:
+    """The ``P`` of ``V = uᵀPu`` that the demonstrations climb least, shape (2, 2).
+
+    ``P = Rot(θ) diag(1, κ) Rot(θ)ᵀ`` with ``κ ∈ [1, max_ratio]``, chosen on a grid (24 × 36) to
+    minimize the mean of ``max(0, cos∠(P u, u̇))²`` over the demonstration samples ``(u, u̇)`` —
+    how much the demonstrated velocities point uphill (the violation measure of Khansari-Zadeh &
+    Billard 2014) — with a small preference for round ``P``. A positive-definite quadratic is the
+    simplest data-driven candidate; Neumann et al. 2013 learn a network-shaped one.
+
+    Args:
+        U: normalized positions, shape (N, 2).
+        Y: normalized velocities, shape (N, 2) [1/s].
+    """
+    moving = np.linalg.norm(Y, axis=1) > 1e-9
+    U, Y = U[moving], Y[moving]
+    Yn = Y / np.linalg.norm(Y, axis=1, keepdims=True)
+    best, best_P = np.inf, np.eye(2)
+    for kappa in np.geomspace(1.0, max_ratio, 24):
+        for theta in np.pi * np.arange(36) / 36:
+            c, s = math.cos(theta), math.sin(theta)
+            rot = np.array([[c, -s], [s, c]])
+            P = rot @ np.diag([1.0, kappa]) @ rot.T
+            Pu = U @ P
+            cos = np.einsum("nd,nd->n", Pu, Yn) / np.maximum(np.linalg.norm(Pu, axis=1), 1e-12)
+            cost = np.mean(np.maximum(cos, 0.0) ** 2) + 1e-3 * math.log(kappa)
+            if cost < best - 1e-12:
+                best, best_P = cost, P
+    return best_P
 
 
 def _unit(angle: np.ndarray) -> np.ndarray:
@@ -274,7 +400,7 @@ def _unit(angle: np.ndarray) -> np.ndarray:
 
 
 def _solve_qp(
-    P: np.ndarray,
+    Q: np.ndarray,
     q: np.ndarray,
     G: np.ndarray,
     h: np.ndarray,
@@ -282,9 +408,10 @@ def _solve_qp(
     solver: str,
     name: str,
 ) -> np.ndarray:
+    """``argmin ½ zᵀQz + qᵀz`` subject to ``G z ≤ h`` and ``A z = 0``."""
     from qpsolvers import solve_qp
 
-    z = solve_qp(P, q, G, h, A, np.zeros(len(A)), solver=solver)
+    z = solve_qp(Q, q, G, h, A, np.zeros(len(A)), solver=solver)
     if z is None or not np.all(np.isfinite(z)):
         raise MethodError(
             f"NiVF on shape {name!r}: the constrained regression has no solution with solver "

@@ -1,0 +1,309 @@
+"""Gaussian mixture models and Gaussian mixture regression: the helper GMR, SEDS and CLF-DM share.
+
+Notation (Calinon, "A tutorial on task-parameterized movement learning and retrieval", 2016;
+Khansari-Zadeh & Billard, IEEE T-RO 27(5), 2011):
+
+- ``K`` components with priors ``π_k``, means ``μ_k`` and covariances ``Σ_k`` over ``D``-dimensional
+  points; a point splits into an input block ``I`` (the first ``n_in`` coordinates, here the
+  position ``e``) and an output block ``O`` (the rest, here the velocity ``ė``).
+- GMR, the conditional mean: ``E[y | x] = Σ_k h_k(x) (A_k x + b_k)`` with
+  ``A_k = Σ_OI,k Σ_II,k⁻¹``, ``b_k = μ_O,k − A_k μ_I,k`` and the responsibilities
+  ``h_k(x) = π_k N(x; μ_I,k, Σ_II,k) / Σ_j π_j N(x; μ_I,j, Σ_II,j)``.
+
+Every query-side computation here is elementwise over the batch of queries (no BLAS call whose
+blocking depends on the batch size), so a batch of queries gives bit-for-bit the values of the
+same queries asked one at a time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "GMM",
+    "Regressor",
+    "fit_gmm",
+    "kmeans_pp",
+    "log_gaussian",
+    "responsibilities",
+]
+
+_LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+@dataclass(frozen=True)
+class GMM:
+    """A Gaussian mixture.
+
+    Attributes:
+        priors: ``π``, shape (K,), summing to 1.
+        means: ``μ``, shape (K, D).
+        covs: ``Σ``, shape (K, D, D), symmetric positive definite.
+    """
+
+    priors: np.ndarray
+    means: np.ndarray
+    covs: np.ndarray
+
+    @property
+    def n_components(self) -> int:
+        return int(self.priors.size)
+
+
+def kmeans_pp(data: np.ndarray, n_clusters: int, rng: np.random.Generator) -> np.ndarray:
+    """k-means++ seeding (Arthur & Vassilvitskii 2007), deterministic given ``rng``.
+
+    Args:
+        data: points, shape (N, D).
+        n_clusters: how many centres.
+        rng: the only source of randomness.
+
+    Returns:
+        The centres, shape (n_clusters, D), chosen among the points.
+    """
+    n = data.shape[0]
+    centres = [data[rng.integers(n)]]
+    d2 = np.sum((data - centres[0]) ** 2, axis=1)
+    for _ in range(1, n_clusters):
+        total = d2.sum()
+        i = rng.choice(n, p=d2 / total) if total > 0 else rng.integers(n)
+        centres.append(data[i])
+        d2 = np.minimum(d2, np.sum((data - data[i]) ** 2, axis=1))
+    return np.array(centres)
+
+
+def _lloyd(data: np.ndarray, centres: np.ndarray, n_iter: int) -> np.ndarray:
+    """A few Lloyd iterations of k-means; returns each point's cluster, shape (N,)."""
+    labels = np.zeros(data.shape[0], dtype=int)
+    for _ in range(n_iter):
+        d2 = np.sum((data[:, None, :] - centres[None]) ** 2, axis=-1)  # (N, K)
+        labels = np.argmin(d2, axis=1)
+        for k in range(centres.shape[0]):
+            members = data[labels == k]
+            if len(members):
+                centres[k] = members.mean(axis=0)
+    return labels
+
+
+def _cholesky_parts(covs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``C⁻¹`` of the Cholesky factors ``Σ = C Cᵀ`` (K, D, D) and ``log det Σ`` (K,)."""
+    chol = np.linalg.cholesky(covs)
+    inv = np.linalg.inv(chol)
+    logdet = 2.0 * np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
+    return inv, logdet
+
+
+def _log_gaussian(x: np.ndarray, means: np.ndarray, chol_inv: np.ndarray, logdet: np.ndarray):
+    d = x[:, None, :] - means[None]  # (N, K, D)
+    z = np.sum(chol_inv[None] * d[:, :, None, :], axis=-1)  # (N, K, D): C⁻¹ (x − μ)
+    maha = np.sum(z * z, axis=-1)  # (N, K)
+    return -0.5 * (maha + logdet[None] + means.shape[1] * _LOG_2PI)
+
+
+def log_gaussian(x: np.ndarray, means: np.ndarray, covs: np.ndarray) -> np.ndarray:
+    """``log N(x_n; μ_k, Σ_k)`` for every point and component.
+
+    Args:
+        x: points, shape (N, D).
+        means: shape (K, D).
+        covs: shape (K, D, D).
+
+    Returns:
+        Log densities, shape (N, K).
+    """
+    chol_inv, logdet = _cholesky_parts(covs)
+    return _log_gaussian(np.asarray(x, dtype=float), means, chol_inv, logdet)
+
+
+def _normalize_log(log_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row-wise softmax of log weights (N, K) by log-sum-exp; returns (weights, log-sum-exp)."""
+    top = np.max(log_w, axis=1, keepdims=True)
+    w = np.exp(log_w - top)
+    s = np.sum(w, axis=1, keepdims=True)
+    return w / s, (np.log(s) + top)[:, 0]
+
+
+def responsibilities(x: np.ndarray, gmm: GMM) -> np.ndarray:
+    """``h_k(x_n)``, the posterior of each component given each point (log-sum-exp), (N, K)."""
+    log_w = log_gaussian(x, gmm.means, gmm.covs) + np.log(gmm.priors)[None]
+    return _normalize_log(log_w)[0]
+
+
+def fit_gmm(
+    data: np.ndarray,
+    n_components: int,
+    rng: np.random.Generator,
+    reg: float = 1e-3,
+    n_init: int = 1,
+    max_iter: int = 300,
+    tol: float = 1e-7,
+) -> GMM:
+    """Fit a full-covariance Gaussian mixture by expectation-maximization.
+
+    The data are standardized per dimension for the fit (the mixture is mapped back exactly), so
+    the k-means++ seeding and ``reg`` do not depend on units. Each seeding is refined by ten Lloyd
+    iterations, whose hard assignment gives the first M-step. With ``n_init > 1`` EM runs from that
+    many seedings (drawn one after the other from ``rng``) and the most likely mixture is kept.
+
+    Args:
+        data: points, shape (N, D).
+        n_components: ``K``.
+        rng: the only source of randomness (the k-means++ seedings).
+        reg: added to the diagonal of every covariance at every M-step, in units of each
+            dimension's data variance; keeps components from collapsing.
+        n_init: how many EM runs.
+        max_iter: at most this many EM iterations per run.
+        tol: stop when the mean log-likelihood per point improves by less than this.
+
+    Returns:
+        The mixture, in the data's units.
+    """
+    data = np.asarray(data, dtype=float)
+    n, dim = data.shape
+    if not 1 <= n_components <= n:
+        raise ValueError(f"n_components must be between 1 and the {n} points, got {n_components}")
+    centre = data.mean(axis=0)
+    scale = data.std(axis=0)
+    scale[scale <= 0] = 1.0
+    z = (data - centre) / scale
+    best, best_ll = None, -np.inf
+    for _ in range(max(1, n_init)):
+        labels = _lloyd(z, kmeans_pp(z, n_components, rng), n_iter=10)
+        resp = np.zeros((n, n_components))
+        resp[np.arange(n), labels] = 1.0
+        gmm, ll = _em(z, resp, reg, max_iter, tol)
+        if ll > best_ll:
+            best, best_ll = gmm, ll
+    return GMM(
+        priors=best.priors,
+        means=best.means * scale + centre,
+        covs=best.covs * scale[None, :, None] * scale[None, None, :],
+    )
+
+
+def _em(z: np.ndarray, resp: np.ndarray, reg: float, max_iter: int, tol: float):
+    """EM from initial responsibilities (N, K); returns the mixture and its mean log-likelihood."""
+    n, dim = z.shape
+    k_all = resp.shape[1]
+    eye = np.eye(dim)
+    priors = np.zeros(k_all)
+    means = np.zeros((k_all, dim))
+    covs = np.tile(eye, (k_all, 1, 1))
+    ll = last = -np.inf
+    for _ in range(max_iter):
+        # M-step; a component left without points keeps no weight
+        nk = resp.sum(axis=0)  # (K,)
+        alive = nk > 1e-8 * n
+        priors = np.where(alive, nk, 0.0) / nk[alive].sum()
+        for k in np.flatnonzero(alive):
+            w = resp[:, k]
+            means[k] = w @ z / nk[k]
+            d = z - means[k]
+            covs[k] = (d * w[:, None]).T @ d / nk[k] + reg * eye
+        # E-step
+        log_w = log_gaussian(z, means, covs) + np.log(np.maximum(priors, 1e-300))[None]
+        resp, lse = _normalize_log(log_w)
+        ll = float(lse.mean())
+        if ll - last < tol:
+            break
+        last = ll
+    keep = priors > 0
+    return GMM(priors[keep] / priors[keep].sum(), means[keep], covs[keep]), ll
+
+
+class Regressor:
+    """A mixture of linear models gated by Gaussian responsibilities: ``Σ_k h_k(x) (A_k x + b_k)``.
+
+    Built from a mixture over ``[x; y]`` with :meth:`from_gmm` it is GMR, ``E[y | x]``; SEDS builds
+    it from its own ``A_k`` with ``b_k = 0``. The per-component terms are computed once here.
+
+    Args:
+        priors: ``π``, shape (K,).
+        means: input-block means ``μ_I``, shape (K, I).
+        covs: input-block covariances ``Σ_II``, shape (K, I, I).
+        A: shape (K, O, I).
+        b: shape (K, O).
+    """
+
+    def __init__(
+        self,
+        priors: np.ndarray,
+        means: np.ndarray,
+        covs: np.ndarray,
+        A: np.ndarray,
+        b: np.ndarray,
+    ) -> None:
+        self.means = np.asarray(means, dtype=float)
+        self.log_priors = np.log(np.asarray(priors, dtype=float))
+        self.A = np.asarray(A, dtype=float)
+        self.b = np.asarray(b, dtype=float)
+        self._chol_inv, self._logdet = _cholesky_parts(np.asarray(covs, dtype=float))
+
+    @classmethod
+    def from_gmm(cls, gmm: GMM, n_in: int) -> Regressor:
+        """GMR of a mixture over ``[x; y]`` whose first ``n_in`` coordinates are the input."""
+        i, o = slice(0, n_in), slice(n_in, None)
+        s_ii = gmm.covs[:, i, i]  # (K, I, I)
+        A = gmm.covs[:, o, i] @ np.linalg.inv(s_ii)  # (K, O, I): Σ_OI Σ_II⁻¹
+        b = gmm.means[:, o] - np.sum(A * gmm.means[:, None, i], axis=-1)  # (K, O)
+        return cls(gmm.priors, gmm.means[:, i], s_ii, A, b)
+
+    def weights(self, x: np.ndarray) -> np.ndarray:
+        """``h_k(x)``, shape (N, K), for queries x of shape (N, I)."""
+        log_w = _log_gaussian(x, self.means, self._chol_inv, self._logdet)
+        return _normalize_log(log_w + self.log_priors[None])[0]
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """The regression at queries x of shape (N, I); returns shape (N, O)."""
+        x = np.asarray(x, dtype=float)
+        h = self.weights(x)  # (N, K)
+        y = self.b[None] + np.sum(self.A[None] * x[:, None, None, :], axis=-1)  # (N, K, O)
+        return np.sum(h[:, :, None] * y, axis=1)
+
+
+# --------------------------------------------------------------------------- shared by the methods
+def training_data(shape, subsample: int) -> tuple[np.ndarray, np.ndarray]:
+    """The demonstrations' samples relative to the target, every ``subsample``-th one.
+
+    Args:
+        shape: the shape (a :class:`armbench.data.Shape`).
+        subsample: keep every this many samples of each demonstration (and its last one).
+
+    Returns:
+        ``e`` positions relative to the target (N, 2) [mm] and ``ė`` velocities (N, 2) [mm/s].
+    """
+    if subsample < 1:
+        raise ValueError(f"subsample must be a positive integer, got {subsample}")
+    target = shape.target
+    e, v = [], []
+    for d in shape.demos:
+        idx = np.unique(np.r_[np.arange(0, len(d), subsample), len(d) - 1])
+        e.append(d.pos[idx] - target)
+        v.append(d.vel[idx])
+    return np.concatenate(e), np.concatenate(v)
+
+
+#: The guaranteed arrival brings the error from ``workspace_radius`` down to this [mm]; half the
+#: benchmark's 1 mm end distance.
+ARRIVAL_DISTANCE = 0.5
+
+
+def workspace_radius(shape) -> float:
+    """How far from the target motions are expected: the farthest demonstration point plus 20 %
+    of the span (a ``start`` displacement is 10 ± 5 % of the span, SPEC §4.2) [mm]."""
+    far = max(float(np.max(np.linalg.norm(d.pos - shape.target, axis=1))) for d in shape.demos)
+    return far + 0.2 * shape.span
+
+
+def arrival_rate(shape) -> float:
+    """The default minimum convergence rate ``c`` [1/s] of SEDS and CLF-DM.
+
+    An error decaying at least as ``exp(−c t)`` gets from :func:`workspace_radius` down to
+    :data:`ARRIVAL_DISTANCE` within twice the shortest demonstration's duration, well inside the
+    benchmark's time limit of three times the reference demonstration's duration (SPEC §4.3):
+    ``c = ln(r_max / 0.5 mm) / (2 min_j T_j)``.
+    """
+    t_min = min(d.duration for d in shape.demos)
+    return float(np.log(workspace_radius(shape) / ARRIVAL_DISTANCE) / (2.0 * t_min))

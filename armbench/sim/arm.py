@@ -1,0 +1,337 @@
+"""The physics-grounded simulator: the method drives the pen tip of a MuJoCo two-link arm (SPEC §5).
+
+Every control period ``Δt`` (the shape's ``dt``) the loop of :mod:`armbench.sim.base` reads the
+pen tip of every arm (position and velocity sensors, mapped to LASA mm by
+:mod:`armbench.sim.workspace`), asks the method for velocities, and :meth:`ArmSimulator._advance`
+turns them into joint velocities by differential IK (:mod:`armbench.sim.ik`), sends those to the
+velocity servos, applies the perturbation forces, moves the target mocap body, and steps the
+physics ``ceil(Δt / timestep)`` equal substeps.
+
+The batch of K arms is a persistent :class:`mujoco.batch.Batch` (one ``MjData`` per arm, stepped
+in C on one thread: processes give parallelism). Each call steps only the arms still moving and
+computes the position and velocity stages at the new state, so the sensors describe the state the
+method reacts to and cost no extra step. Everything between calls is vectorized over the batch;
+the per-arm Python loop is the ``mink`` solver's alone. Each arm's physics is that of an ``MjData``
+stepped by itself, so a trial gives bit-identical arrays whatever else shares its batch.
+
+Perturbations (SPEC §4.2, arm column):
+
+- ``start``: the arm starts at rest with its pen tip on the displaced start (closed-form IK).
+- ``push``: a force ``F = D(q) · a·u / T_p`` on the forearm at the pen-tip point for
+  ``T_p`` = :data:`~armbench.scenarios.PUSH_DURATION` from ``t_p``, with
+  ``D(q) = J⁻ᵀ K_v J⁻¹`` the servos' end-effector damping at the configuration at the start of
+  the control period holding ``t_p``. The force is held constant over each control period, and a
+  period only partly inside the pulse gets the matching fraction of it, so that the impulse is
+  exactly ``F · T_p``. It enters as ``xfrc_applied`` at the forearm's centre of mass with the
+  moment ``(p_tip − x_com) × F``, updated every control period.
+- ``continuous-push``: a constant ``F = D(q) · b·u`` over ``[t_p, t_p + τ_d)``, ``D`` at its start.
+- ``moving-target``: the ``target`` mocap body moves by ``Δt · b·u`` every control period of the
+  interval, on the same path as the target the loop gives the method.
+
+Events (``Outcome.events``): each ``push`` and ``continuous-push`` trial runs beside an unpushed
+twin (same start and method) in the same lockstep batch; ``realized_displacement`` is the peak
+distance between the two pen-tip paths sampled at the same times [LASA mm] and ``push_force`` the
+force's magnitude [N]. ``moving-target`` trials record ``target_mocap_error``, the largest
+distance between the mocap body and the target the method was given [LASA mm] (zero up to
+rounding).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+from mujoco.batch import Batch
+
+from armbench.data import Shape
+from armbench.errors import ConfigError
+from armbench.sim.base import Outcome, Simulator, TrialSetup
+from armbench.sim.embodiment import load_embodiment
+from armbench.sim.ik import IKSolver, make_ik, site_jacobian
+from armbench.sim.workspace import (
+    SCALE,
+    ArmGeometry,
+    to_lasa,
+    to_table,
+    velocity_to_lasa,
+)
+
+__all__ = ["ArmSimulator", "servo_damping"]
+
+_PUSHED = ("push", "continuous-push")
+_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
+_NONE = int(mujoco.mjtStage.mjSTAGE_NONE)
+
+
+def servo_damping(kv: np.ndarray, jac: np.ndarray) -> np.ndarray:
+    """End-effector damping of the velocity servos, ``D(q) = J⁻ᵀ K_v J⁻¹`` (SPEC §4.2).
+
+    A tip force ``F`` met only by the servos leaves the tip moving at ``D⁻¹ F`` beside its
+    command, so ``F = D · a·u / T_p`` for ``T_p`` displaces it by about ``a·u``.
+
+    Args:
+        kv: the servo gains ``K_v`` (2,) [N·m·s/rad].
+        jac: planar pen-tip Jacobians (K, 2, 2) [m/rad].
+
+    Returns:
+        ``D`` (K, 2, 2) [N·s/m].
+    """
+    a, b = jac[:, 0, 0], jac[:, 0, 1]
+    c, d = jac[:, 1, 0], jac[:, 1, 1]
+    det = a * d - b * c
+    inv = np.empty_like(jac)  # J⁻¹ = [[d, −b], [−c, a]] / det
+    inv[:, 0, 0], inv[:, 0, 1] = d / det, -b / det
+    inv[:, 1, 0], inv[:, 1, 1] = -c / det, a / det
+    D = np.empty_like(jac)  # D_ij = Σ_k inv_ki kv_k inv_kj
+    for i in range(2):
+        for j in range(2):
+            D[:, i, j] = inv[:, 0, i] * kv[0] * inv[:, 0, j] + inv[:, 1, i] * kv[1] * inv[:, 1, j]
+    return D
+
+
+@dataclass
+class _State:
+    """One lockstep batch of arms."""
+
+    batch: Batch
+    dt: float  # control period [s]
+    nsub: int  # physics substeps per control period
+    sensordata: np.ndarray  # (K, nsensordata), live
+    xipos: np.ndarray  # (K, nbody, 3), live
+    ctrl: np.ndarray  # (K, 2), live state rows
+    xfrc: np.ndarray  # (K, nbody, 6), live state rows
+    mocap: np.ndarray  # (K, nmocap, 3), live state rows
+    # perturbation forces
+    force_from: np.ndarray  # (K,) [s]
+    force_to: np.ndarray  # (K,) [s]
+    force_gain: np.ndarray  # (K, 2) [m/s]: F = D · force_gain once the force starts
+    force: np.ndarray  # (K, 2) [N], set when the force starts
+    force_started: np.ndarray  # (K,) bool
+    # the target mocap, mirrored in LASA mm
+    target_mm: np.ndarray  # (K, 2)
+    target_from: np.ndarray  # (K,) [s]
+    target_to: np.ndarray  # (K,) [s]
+    target_vel: np.ndarray  # (K, 2) [mm/s]
+    target_error: np.ndarray  # (K,) max |mocap − the loop's target| [mm]
+    pushed: bool = False  # some trial has a push force
+    moving: bool = False  # some trial has a moving target
+    xfrc_dirty: bool = False  # a force was applied in the last period
+
+
+class ArmSimulator(Simulator):
+    """The planar two-link arm in MuJoCo, driven through differential IK.
+
+    Args:
+        embodiment: a preset of :data:`armbench.sim.embodiment.PRESETS`.
+        ik: ``dls`` (vectorized damped least squares) or ``mink`` (mink's QP, per arm).
+        overrides: embodiment parameter overrides (see :func:`~armbench.sim.embodiment.
+            get_embodiment`).
+
+    Attributes:
+        model: the compiled scene (its time step is set per shape: ``dt / ceil(dt / timestep)``).
+        embodiment: the validated numbers (:class:`~armbench.sim.embodiment.Embodiment`).
+        ik: the differential-IK solver.
+        geometry: the arm's planar kinematics (closed-form IK for placing the arm).
+
+    Raises:
+        UnknownNameError: unknown embodiment, parameter or IK solver.
+        ConfigError: an override out of range.
+    """
+
+    name = "arm"
+
+    def __init__(
+        self,
+        embodiment: str = "default",
+        ik: str = "dls",
+        overrides: dict[str, Any] | None = None,
+    ) -> None:
+        self.model, self.embodiment = load_embodiment(embodiment, overrides)
+        self.ik: IKSolver = make_ik(ik, self.model)
+        self.geometry = ArmGeometry.from_model(self.model)
+        m = self.model
+        self._kv = np.asarray(self.embodiment.kv, float)
+        self._forearm = m.body("forearm").id
+        self._target = m.body("target").mocapid[0]
+        adr = {m.sensor(i).name: int(m.sensor_adr[i]) for i in range(m.nsensor)}
+        self._tip = slice(adr["pen_tip_pos"], adr["pen_tip_pos"] + 3)
+        self._tipvel = slice(adr["pen_tip_vel"], adr["pen_tip_vel"] + 3)
+        self._elbow = slice(adr["elbow_pos"], adr["elbow_pos"] + 3)
+        self._shoulder = slice(adr["shoulder_pos"], adr["shoulder_pos"] + 3)
+        self._q = [adr["shoulder_q"], adr["elbow_q"]]
+        self._nested = False
+
+    def config(self) -> dict[str, Any]:
+        return {"sim": self.name, "embodiment": self.embodiment.name, "ik": self.ik.name}
+
+    # ---------------------------------------------------------------- twins
+    def simulate(self, method: Any, shape: Shape, setups: Sequence[TrialSetup]) -> list[Outcome]:
+        """Run the trials, each pushed one beside its unpushed twin (see the module docstring)."""
+        setups = list(setups)
+        if self._nested:  # the base loop re-running trials one by one
+            return super().simulate(method, shape, setups)
+        pushed = [i for i, s in enumerate(setups) if s.params.scenario in _PUSHED]
+        twins = [_unpushed(setups[i]) for i in pushed]
+        self._nested = True
+        try:
+            outcomes = super().simulate(method, shape, setups + twins)
+        finally:
+            self._nested = False
+        results, twin_outcomes = outcomes[: len(setups)], outcomes[len(setups) :]
+        for i, twin in zip(pushed, twin_outcomes, strict=True):
+            o = results[i]
+            if o.status != "failed":
+                ok = twin.status != "failed"
+                o.events["realized_displacement"] = _peak_distance(o, twin) if ok else math.nan
+        return results
+
+    # ---------------------------------------------------------------- hooks
+    def _begin(self, shape: Shape, setups: Sequence[TrialSetup]) -> _State:
+        m, K = self.model, len(setups)
+        nsub = max(1, math.ceil(shape.dt / self.embodiment.timestep - 1e-9))
+        m.opt.timestep = shape.dt / nsub
+        batch = Batch(m, nsim=K, nthread=1, persistent=True)
+        batch.reset(stage=_NONE)
+
+        start = np.array([s.start for s in setups], float)
+        q = self.geometry.inverse(to_table(start))
+        bad = ~self.geometry.within_limits(q)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise ConfigError(
+                f"shape {shape.name!r}: the start {start[k].round(2).tolist()} mm lies outside "
+                f"the arm's reach (table point {to_table(start[k]).round(4).tolist()} m); "
+                f"the LASA workspace is a disk of 100 mm around the target"
+            )
+        target = np.array([s.target for s in setups], float)
+        batch.bind("qpos")[:] = q
+        batch.bind("qvel")[:] = 0.0
+        mocap = batch.bind("mocap_pos")
+        mocap[:, self._target, :2] = to_table(target)
+        mocap[:, self._target, 2] = self.geometry.tip_height
+        batch.forward(stage=_VEL)
+
+        inf = np.full(K, np.inf)
+        state = _State(
+            batch=batch,
+            dt=shape.dt,
+            nsub=nsub,
+            sensordata=batch.bind("sensordata"),
+            xipos=batch.bind("xipos"),
+            ctrl=batch.bind("ctrl"),
+            xfrc=batch.bind("xfrc_applied"),
+            mocap=mocap,
+            force_from=inf.copy(),
+            force_to=-inf,
+            force_gain=np.zeros((K, 2)),
+            force=np.zeros((K, 2)),
+            force_started=np.zeros(K, bool),
+            target_mm=target.copy(),
+            target_from=inf.copy(),
+            target_to=-inf.copy(),
+            target_vel=np.zeros((K, 2)),
+            target_error=np.zeros(K),
+        )
+        for k, s in enumerate(setups):
+            p = s.params
+            if p.scenario == "push":
+                state.force_from[k], state.force_to[k] = p.t_p, p.t_p + p.duration
+                state.force_gain[k] = SCALE * p.displacement / p.duration
+            elif p.scenario == "continuous-push":
+                state.force_from[k], state.force_to[k] = p.t_p, p.t_p + p.duration
+                state.force_gain[k] = SCALE * p.push_velocity
+            elif p.scenario == "moving-target":
+                state.target_from[k], state.target_to[k] = p.interval  # type: ignore[misc]
+                state.target_vel[k] = p.push_velocity
+        state.pushed = bool(np.isfinite(state.force_from).any())
+        state.moving = bool(np.isfinite(state.target_from).any())
+        return state
+
+    def _observe(self, state: _State) -> tuple[np.ndarray, np.ndarray]:
+        sd = state.sensordata
+        return to_lasa(sd[:, self._tip]), velocity_to_lasa(sd[:, self._tipvel])
+
+    def _advance(
+        self, state: _State, v: np.ndarray, t: float, active: np.ndarray, target: np.ndarray
+    ) -> None:
+        if active.all():
+            ids, sel = None, slice(None)
+        else:
+            ids = np.flatnonzero(active).astype(np.int32)
+            if ids.size == 0:
+                return
+            sel = ids
+        dt = state.dt
+        sd = state.sensordata[sel]
+        tip = sd[:, self._tip]
+        jac = site_jacobian(sd[:, self._shoulder], sd[:, self._elbow], tip)
+        state.ctrl[sel] = self.ik.solve(sd[:, self._q], jac, SCALE * v[sel], dt)
+        if state.pushed:
+            self._push(state, sel, t, tip, jac)
+        if state.moving:
+            # the target mocap sits where the loop's target is during this period
+            err = np.abs(state.target_mm[sel] - target[sel]).max(axis=1)
+            state.target_error[sel] = np.maximum(state.target_error[sel], err)
+            state.mocap[sel, self._target, :2] = to_table(state.target_mm[sel])
+        state.batch.step(ids=ids, nstep=state.nsub, stage=_VEL)
+        if state.moving:
+            on = (state.target_from[sel] <= t) & (t < state.target_to[sel])
+            state.target_mm[sel] += dt * state.target_vel[sel] * on[:, None]
+
+    def _push(self, state: _State, sel: Any, t: float, tip: np.ndarray, jac: np.ndarray) -> None:
+        """Set the perturbation forces for the period from ``t`` (the period's mean force)."""
+        dt = state.dt
+        t0, t1 = state.force_from[sel], state.force_to[sel]
+        frac = np.clip(np.minimum(t + dt, t1) - np.maximum(t, t0), 0.0, None) / dt  # (n,)
+        on = frac > 0
+        if not (on.any() or state.xfrc_dirty):
+            return
+        starting = on & ~state.force_started[sel]
+        if starting.any():
+            k = np.arange(state.force.shape[0])[sel][starting]
+            D = servo_damping(self._kv, jac[starting])
+            g = state.force_gain[k]
+            state.force[k] = D[:, :, 0] * g[:, :1] + D[:, :, 1] * g[:, 1:]
+            state.force_started[k] = True
+        f = state.force[sel] * frac[:, None]  # (n, 2) [N]
+        r = tip - state.xipos[sel, self._forearm]  # lever from the forearm's CoM (n, 3)
+        w = np.zeros((f.shape[0], 6))
+        w[:, :2] = f
+        w[:, 3] = -r[:, 2] * f[:, 1]  # r × (fx, fy, 0)
+        w[:, 4] = r[:, 2] * f[:, 0]
+        w[:, 5] = r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]
+        state.xfrc[sel, self._forearm] = w
+        state.xfrc_dirty = bool(on.any())
+
+    def _finish(self, state: _State, k: int, setup: TrialSetup) -> dict[str, Any]:
+        scenario = setup.params.scenario
+        if scenario in _PUSHED:
+            started = state.force_started[k]
+            return {"push_force": float(np.hypot(*state.force[k])) if started else math.nan}
+        if scenario == "moving-target":
+            return {"target_mocap_error": float(state.target_error[k])}
+        return {}
+
+
+def _unpushed(setup: TrialSetup) -> TrialSetup:
+    """The same trial without its push: same start, target, time limit and settle time."""
+    return dataclasses.replace(setup, params=dataclasses.replace(setup.params, scenario="none"))
+
+
+def _peak_distance(pushed: Outcome, twin: Outcome) -> float:
+    """Largest distance between two paths sampled at the same times [mm].
+
+    The shorter path is held at its last point (a motion that has ended is at rest).
+    """
+    if pushed.trajectory is None or twin.trajectory is None:
+        return math.nan
+    a, b = pushed.trajectory.pos, twin.trajectory.pos
+    n = max(len(a), len(b))
+    a = np.concatenate([a, np.repeat(a[-1:], n - len(a), axis=0)])
+    b = np.concatenate([b, np.repeat(b[-1:], n - len(b), axis=0)])
+    return float(np.linalg.norm(a - b, axis=1).max())
