@@ -214,6 +214,21 @@ def cmd_quick(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    import warnings
+
+    from armbench.report import make_report
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        path = make_report(args.run_dir, args.output, weights=args.weights, measure=args.measure,
+                           alpha=args.alpha, correction=args.correction, partial=args.partial)
+    for w in caught:
+        print(f"armbench: warning: {w.message}", file=sys.stderr)
+    print(f"written {path} (its tables as CSV in {path.parent / (path.stem + '_files')})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="armbench",
@@ -285,6 +300,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", choices=("parquet", "csv"), default=None,
                    help="default: from the output file's suffix")
     p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("report", help="write a run directory's HTML report and its tables as CSV")
+    p.add_argument("run_dir", help="the run directory")
+    p.add_argument("-o", "--output", default=None,
+                   help="the HTML file (default: RUN_DIR/report.html); the CSV tables go to "
+                        "NAME_files/ beside it")
+    p.add_argument("--weights", default=None, metavar="KEY=W,...",
+                   help="weights per measure for an overall ranking, e.g. path_rmse=2,jerk=1 "
+                        "(all=1 weights all ten; without weights nothing is ranked)")
+    p.add_argument("--measure", default="path_rmse",
+                   help="the measure of the detail plots (default: %(default)s)")
+    p.add_argument("--alpha", type=float, default=0.05,
+                   help="significance level of the tests (default: %(default)s)")
+    p.add_argument("--correction", choices=("holm", "bh"), default="holm",
+                   help="correction of the pairwise tests: Holm or Benjamini-Hochberg "
+                        "(default: %(default)s)")
+    p.add_argument("--partial", action="store_true",
+                   help="report an incomplete run (a stopped sweep) instead of refusing it")
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("quick", help="the main job of `make run`: a quick benchmark")
     p.add_argument("--trials", type=int, default=10, help="trials per scenario and shape")

@@ -312,3 +312,19 @@ def test_run_trial_on_the_arm():
     assert r.key.sim == "arm" and r.key.embodiment == "default" and r.key.ik == "dls"
     assert r.status == "ok" and r.events["push_force"] > 0
     assert np.isfinite(r.row()["realized_displacement"])
+
+
+def test_a_start_out_of_reach_is_a_clear_error(arm, lasa):
+    from armbench.data import Shape, Trajectory
+
+    angle = lasa["Angle"]
+    big = Shape("Big", angle.dt, tuple(Trajectory(d.t, 10.0 * d.pos, 10.0 * d.vel) for d in angle.demos))
+    with pytest.raises(ConfigError, match="outside the arm's reach"):
+        arm.simulate(_linear(big), big, _setups(big, "none", [0]))
+
+
+def test_the_simulator_pickles_by_its_arguments():
+    import pickle
+
+    sim = pickle.loads(pickle.dumps(ArmSimulator("heavy", ik="mink", overrides={"kv": 12})))
+    assert sim.config() == {"sim": "arm", "embodiment": "heavy[kv=12,12]", "ik": "mink"}

@@ -191,8 +191,13 @@ def _maha(e: np.ndarray, means: np.ndarray, covs: np.ndarray) -> np.ndarray:
     return np.einsum("nki,kij,nkj->nk", d, inv, d) + np.log(np.linalg.det(covs))[None]
 
 
-def _loss(theta: np.ndarray, e: np.ndarray, v: np.ndarray, k: int, eps: float):
-    """Relative MSE of the velocities and its gradient with respect to θ."""
+def _loss(
+    theta: np.ndarray, e: np.ndarray, v: np.ndarray, k: int, eps: float, pull: np.ndarray
+):
+    """Relative MSE of the velocities and its gradient with respect to θ.
+
+    ``pull`` (N, 2) is the fixed part of the field at the samples (the near-target attraction).
+    """
     w, mu, R, L, s = _unpack(theta, k)
     d = e[:, None, :] - mu[None]  # (N, K, 2)
     z0 = R[None, :, 0, 0] * d[..., 0] + R[None, :, 1, 0] * d[..., 1]  # z = Rᵀ d
@@ -204,7 +209,7 @@ def _loss(theta: np.ndarray, e: np.ndarray, v: np.ndarray, k: int, eps: float):
     h /= h.sum(axis=1, keepdims=True)  # (N, K)
     A = _make_A(L, s, eps)
     Ae = (e @ A.reshape(2 * k, 2).T).reshape(-1, k, 2)  # (N, K, 2): A_k e_n
-    f = np.sum(h[:, :, None] * Ae, axis=1)
+    f = np.sum(h[:, :, None] * Ae, axis=1) + pull
     res = f - v
     norm = float(np.sum(v * v))
     loss = float(np.sum(res * res)) / norm

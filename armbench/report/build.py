@@ -394,7 +394,7 @@ def _statistics(page: Page, df: pd.DataFrame, keys: list[str], configs: list[str
         f"Post hoc: pairwise two-sided Mann-Whitney U tests, {name}-corrected within each "
         f"scenario and measure; only the significant pairs are listed here, every pair is in "
         f"posthoc.csv."))
-    shown = ["scenario", "measure", "k", "n", "kw_h", "kw_p", "anova_f", "anova_p", "note"]
+    shown = ["scenario", "measure", "k", "n", "sizes", "kw_h", "kw_p", "anova_f", "anova_p", "note"]
     for cfg in configs:
         parts.append(heading(3, f"Kruskal-Wallis and ANOVA: {cfg}"))
         part = tests[tests["config"].eq(cfg)]

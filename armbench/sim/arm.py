@@ -151,6 +151,7 @@ class ArmSimulator(Simulator):
         ik: str = "dls",
         overrides: dict[str, Any] | None = None,
     ) -> None:
+        self._args = (embodiment, ik, dict(overrides) if overrides else None)
         self.model, self.embodiment = load_embodiment(embodiment, overrides)
         self.ik: IKSolver = make_ik(ik, self.model)
         self.geometry = ArmGeometry.from_model(self.model)
@@ -168,6 +169,10 @@ class ArmSimulator(Simulator):
 
     def config(self) -> dict[str, Any]:
         return {"sim": self.name, "embodiment": self.embodiment.name, "ik": self.ik.name}
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # rebuilt from its arguments in the receiving process (sweep workers)
+        return (type(self), self._args)
 
     # ---------------------------------------------------------------- twins
     def simulate(self, method: Any, shape: Shape, setups: Sequence[TrialSetup]) -> list[Outcome]:

@@ -1,0 +1,962 @@
+"""Offscreen renders of trials: videos, stills and contact sheets (headless, MuJoCo + EGL).
+
+A render is the measured simulation, replayed. :func:`render_trial` runs the trial once through
+:func:`armbench.trial.run_trial`, exactly as a sweep runs it, and draws the states that run went
+through. The arm simulator records the pen-tip path at every control step (SPEC §5) but not the
+joint angles; the arm is a planar two-link chain whose elbow keeps to one branch (its joint range
+is 0.15–2.8 rad), so the pen tip fixes them: :func:`replay` recovers the joint angles by the
+closed-form IK of :class:`~armbench.sim.workspace.ArmGeometry` and checks that MuJoCo's forward
+kinematics puts the pen tip back on the measured path (within :data:`REPLAY_TOLERANCE`). Each frame
+shows the control step nearest its time; nothing is interpolated.
+
+What a frame shows (colours in :data:`COLOURS`):
+
+- the arm on its table (the scene of ``models/scene.xml``, seen from its ``top`` or ``perspective``
+  camera);
+- the reference demonstration's path, drawn on the table (purple);
+- the realized pen-tip path as a trail that grows with the motion (blue);
+- the target, the scene's mocap body (green; it moves in ``moving-target``);
+- while a push acts, an arrow on the pen tip along the force, its length proportional to the force
+  (:data:`ARROW_SCALE`; red). A push lasts ``T_p`` = 50 ms, shorter than a frame at low frame
+  rates, so a frame shows the largest force of the control steps since the previous frame;
+- the method, shape, scenario, simulator and time, written on the frame (Pillow; MuJoCo's own
+  overlay text needs a window).
+
+On the kinematic simulator (the paper's point) the arm is posed, by the same IK, with its pen tip on
+the point: the trail is the point's path and the arrow shows the displacement ``a·u`` of a push
+(to scale) or the velocity ``b·u`` of a continuous push (the drift of one second).
+
+Outputs by suffix: ``.mp4`` (H.264 through imageio's ffmpeg plugin, whose ffmpeg binary ships with
+``imageio-ffmpeg``), ``.gif`` (Pillow, one palette for the whole clip so that it stays small) and
+``.png`` (a still: the last frame, or the frame at ``time``). Videos play in real time by default
+(``speed`` = 1); frame ``i`` shows the motion at ``i · speed / fps`` seconds, and the last frame its
+end.
+
+Rendering is headless: ``MUJOCO_GL=egl`` (set by ``import armbench`` when there is no display) with
+Mesa's software renderer works; a missing backend is a :class:`RenderError` that says how to fix it.
+Shadows are off by default: in software they cost about five times the rest of the frame.
+
+The gallery in ``renders/`` is made by one command::
+
+    python -m armbench.render --gallery renders/
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import os
+import sys
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from armbench.data import Dataset, Shape, load_dataset
+from armbench.errors import ArmbenchError, ConfigError, UnknownNameError, resolve_names
+from armbench.scenarios import PROTOCOL_VERSION
+from armbench.sim import get_simulator
+from armbench.sim.arm import ArmSimulator, servo_damping
+from armbench.sim.embodiment import Embodiment, build_model, get_embodiment, parse_overrides
+from armbench.sim.ik import site_jacobian
+from armbench.sim.workspace import SCALE, ArmGeometry, to_lasa, to_table
+from armbench.trial import TrialKey, TrialResult, run_trial
+
+__all__ = [
+    "ARROW_SCALE",
+    "COLOURS",
+    "FORMATS",
+    "REPLAY_TOLERANCE",
+    "Painter",
+    "RenderError",
+    "Replay",
+    "frame_times",
+    "make_gallery",
+    "render_row",
+    "render_sheet",
+    "render_trial",
+    "replay",
+    "replay_error",
+]
+
+#: Output suffix → what is written.
+FORMATS = {".mp4": "video", ".gif": "video", ".png": "still"}
+#: RGBA colours of what armbench draws into the scene (the arm and table are the model's own).
+COLOURS: dict[str, tuple[float, float, float, float]] = {
+    "demo": (0.62, 0.22, 0.85, 1.0),
+    "trail": (0.05, 0.35, 0.95, 1.0),
+    "arrow": (0.95, 0.08, 0.08, 1.0),
+}
+#: Arrow length per unit of push [m of table per unit]: the arm's forces [N] (a 50 ms pulse needs
+#: some 10–100 N, a continuous push 1–10 N, hence two scales); the kinematic point's push
+#: displacement [mm] and continuous-push velocity [mm/s] are drawn to the table's scale.
+ARROW_SCALE: dict[tuple[str, str], float] = {
+    ("arm", "push"): 1.5e-3,
+    ("arm", "continuous-push"): 1e-2,
+    ("kinematic", "push"): SCALE,
+    ("kinematic", "continuous-push"): SCALE,
+}
+#: The largest distance between the replayed pen tip and the measured path [LASA mm].
+REPLAY_TOLERANCE = 1e-6
+#: GIF delays are whole centiseconds, and viewers slow down delays below 20 ms.
+GIF_MAX_FPS = 50.0
+
+_PUSHED = ("push", "continuous-push")
+
+
+class RenderError(ArmbenchError, RuntimeError):
+    """Rendering is impossible here (no OpenGL backend) or the replay is not the measured run."""
+
+
+# --------------------------------------------------------------------------- replay
+@dataclass(frozen=True)
+class Replay:
+    """A measured trial, as the states to draw: one row per control step.
+
+    Attributes:
+        key: the trial's key.
+        status: ``ok``, ``timed_out`` or ``failed``.
+        params: the scenario parameters.
+        t: sample times, (N,) [s].
+        pos: the measured pen-tip (or point) path, (N, 2) [LASA mm].
+        qpos: the arm's joint angles at each sample, (N, 2) [rad].
+        target: the target at each sample, (N, 2) [LASA mm].
+        demo: the reference demonstration's path, (M, 2) [LASA mm].
+        push: the push acting over the control period from each sample, (N, 2), in
+            ``push_unit`` (zero where none acts).
+        push_unit: ``N`` (arm forces), ``mm`` (kinematic push) or ``mm/s`` (continuous push).
+    """
+
+    key: TrialKey
+    status: str
+    params: dict[str, Any]
+    t: np.ndarray
+    pos: np.ndarray
+    qpos: np.ndarray
+    target: np.ndarray
+    demo: np.ndarray
+    push: np.ndarray
+    push_unit: str
+
+    @property
+    def duration(self) -> float:
+        """The motion's duration [s]."""
+        return float(self.t[-1])
+
+    @property
+    def dt(self) -> float:
+        """The control period [s]."""
+        return float(self.t[1] - self.t[0])
+
+    def sample(self, time: float) -> int:
+        """The index of the control step nearest ``time`` [s]."""
+        return int(np.clip(np.rint(time / self.dt), 0, len(self.t) - 1))
+
+
+def replay(result: TrialResult, shape: Shape, embodiment: Embodiment | None = None) -> Replay:
+    """The states of a measured trial, ready to draw.
+
+    Args:
+        result: a trial run by :func:`~armbench.trial.run_trial` on ``shape``.
+        shape: the shape it ran on (for the reference demonstration and ``dt``).
+        embodiment: the arm that ran it (the arm simulator), or that poses the point
+            (kinematic); default: the ``default`` preset.
+
+    Raises:
+        RenderError: the trial failed before moving, or (arm) the replayed arm does not put its
+            pen tip on the measured path.
+    """
+    if result.trajectory is None:
+        raise RenderError(f"trial {_title(result.key)} failed before moving ({result.reason}): "
+                          "there is nothing to render")
+    emb = embodiment or get_embodiment()
+    model = build_model(emb)
+    geometry = ArmGeometry.from_model(model)
+    traj = result.trajectory
+    pos = np.asarray(traj.pos, float)
+    qpos = geometry.inverse(to_table(pos))  # (N, 2)
+    if result.key.sim == "arm":
+        if np.isnan(qpos).any():
+            raise RenderError(f"trial {_title(result.key)}: the measured path leaves the arm's "
+                              "reach; it cannot be the arm's own path")
+    else:
+        qpos = _hold_unreachable(qpos)
+    target = np.asarray(result.target_path, float)
+    demo = np.asarray(shape.demos[int(result.params["demo"])].pos, float)
+    push, unit = _pushes(result, traj.t, qpos, geometry, emb)
+    rep = Replay(result.key, result.status, dict(result.params), np.asarray(traj.t, float), pos,
+                 qpos, target, demo, push, unit)
+    if result.key.sim == "arm":
+        err = replay_error(rep, model)
+        if not err <= REPLAY_TOLERANCE:
+            raise RenderError(f"trial {_title(result.key)}: the replayed arm puts its pen tip "
+                              f"{err:.3g} mm off the measured path (tolerance "
+                              f"{REPLAY_TOLERANCE} mm); please report this")
+        force = result.events.get("push_force", math.nan)
+        if math.isfinite(force):
+            drawn = float(np.linalg.norm(push, axis=1).max())
+            if not math.isclose(drawn, force, rel_tol=1e-6):
+                raise RenderError(f"trial {_title(result.key)}: the replayed push force "
+                                  f"{drawn:.6g} N differs from the recorded {force:.6g} N")
+    return rep
+
+
+def replay_error(rep: Replay, model: mujoco.MjModel) -> float:
+    """The largest distance between MuJoCo's pen tip at ``rep.qpos`` and ``rep.pos`` [LASA mm]."""
+    data = mujoco.MjData(model)
+    site = model.site("pen_tip").id
+    err = 0.0
+    for q, p in zip(rep.qpos, rep.pos, strict=True):
+        data.qpos[:2] = q
+        mujoco.mj_kinematics(model, data)
+        err = max(err, float(np.abs(to_lasa(data.site_xpos[site]) - p).max()))
+    return err
+
+
+def _hold_unreachable(qpos: np.ndarray) -> np.ndarray:
+    """Hold the last reachable pose where the point leaves the arm's reach (kinematic only)."""
+    out = qpos.copy()
+    ok = ~np.isnan(out).any(axis=1)
+    if not ok.any():
+        raise RenderError("the point's path lies wholly outside the arm's reach")
+    first = int(np.argmax(ok))
+    out[:first] = out[first]
+    for k in range(first + 1, len(out)):
+        if not ok[k]:
+            out[k] = out[k - 1]
+    return out
+
+
+def _pushes(result: TrialResult, t: np.ndarray, qpos: np.ndarray, geometry: ArmGeometry,
+            emb: Embodiment) -> tuple[np.ndarray, str]:
+    """The push over the control period from each sample, (N, 2), and its unit.
+
+    The arm's force is rebuilt as the simulator applies it (SPEC §4.2): ``F = D(q) · gain`` with
+    ``D`` at the control step whose period first overlaps the interval, held over the interval,
+    each period getting the fraction of it that lies inside.
+    """
+    p = result.params
+    scenario = result.key.scenario
+    out = np.zeros((len(t), 2))
+    if scenario not in _PUSHED:
+        return out, ""
+    u = np.asarray(p["direction"], float)
+    t0, t1 = p["t_p"], p["t_p"] + p["duration"]
+    dt = float(t[1] - t[0])
+    if result.key.sim == "kinematic":
+        if scenario == "push":
+            out[(t <= t0) & (t0 < t + dt)] = p["amplitude"] * u
+            return out, "mm"
+        out[(t0 <= t) & (t < t1)] = p["speed"] * u
+        return out, "mm/s"
+    frac = np.clip(np.minimum(t + dt, t1) - np.maximum(t, t0), 0.0, None) / dt  # (N,)
+    on = np.flatnonzero(frac > 0)
+    if on.size == 0:
+        return out, "N"
+    k0 = int(on[0])
+    elbow, tip = geometry.forward(qpos[k0 : k0 + 1])
+    jac = site_jacobian(geometry.shoulder[None], elbow, tip)  # (1, 2, 2)
+    D = servo_damping(np.asarray(emb.kv, float), jac)[0]
+    gain = (SCALE * p["amplitude"] * u / p["duration"] if scenario == "push"
+            else SCALE * p["speed"] * u)
+    return frac[:, None] * (D @ gain)[None, :], "N"
+
+
+def frame_times(duration: float, fps: float, speed: float = 1.0) -> np.ndarray:
+    """The times shown by the frames of a video of a motion [s].
+
+    Args:
+        duration: the motion's duration [s].
+        fps: frames per second of the video.
+        speed: playback rate (1 = real time).
+
+    Returns:
+        ``min(i · speed / fps, duration)`` for ``i = 0 … ceil(duration · fps / speed)``: the
+        last frame shows the end.
+    """
+    step = speed / fps
+    n = math.ceil(duration / step - 1e-9) + 1
+    return np.minimum(np.arange(n) * step, duration)
+
+
+# --------------------------------------------------------------------------- painter
+class Painter:
+    """Draws replayed trials with one offscreen MuJoCo renderer.
+
+    Args:
+        embodiment: the arm to draw (its model is built from it).
+        width, height: frame size [px]; at most the model's offscreen buffer (1280 × 960).
+        camera: a named camera of the scene (``top`` or ``perspective``).
+        shadows: draw shadows (about five times slower with a software renderer).
+
+    Raises:
+        UnknownNameError: no such camera.
+        ConfigError: a size that is not positive or exceeds the offscreen buffer.
+        RenderError: no OpenGL backend.
+    """
+
+    def __init__(self, embodiment: Embodiment | None = None, width: int = 640, height: int = 480,
+                 camera: str = "top", shadows: bool = False) -> None:
+        model = build_model(embodiment or get_embodiment())
+        cameras = [model.camera(i).name for i in range(model.ncam)]
+        if camera not in cameras:
+            raise UnknownNameError("camera", camera, cameras)
+        _check_size(model, width, height)
+        self.model, self.width, self.height, self.camera = model, width, height, camera
+        self.renderer = _open_renderer(model, width, height)
+        self.data = mujoco.MjData(model)
+        self._target = int(model.body("target").mocapid[0])
+        self._tip_z = ArmGeometry.from_model(model).tip_height
+        self._shadows = shadows
+        self._font = _Fonts(height)
+        # metres of table per pixel near the LASA origin: sets line widths
+        mujoco.mj_forward(model, self.data)
+        cam = model.camera(camera).id
+        dist = float(np.linalg.norm(self.data.cam_xpos[cam] - np.r_[to_table(np.zeros(2)), 0.0]))
+        self.pixel = 2.0 * dist * math.tan(math.radians(model.cam_fovy[cam]) / 2.0) / height
+        self._cache: tuple[int, dict[str, np.ndarray]] | None = None
+
+    def close(self) -> None:
+        """Free the renderer's OpenGL context."""
+        self.renderer.close()
+
+    def __enter__(self) -> Painter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def frame(self, rep: Replay, time: float, since: float | None = None,
+              text: Sequence[str] | None = None) -> np.ndarray:
+        """The picture of ``rep`` at ``time`` [s], (height, width, 3) uint8.
+
+        Args:
+            rep: the replayed trial.
+            time: the motion time to show [s].
+            since: the previous frame's time [s]: the arrow shows the largest push since then.
+            text: the lines to write (default: the trial's title, simulator and time).
+        """
+        k = rep.sample(time)
+        j = rep.sample(since) + 1 if since is not None else k
+        d = self.data
+        d.qpos[:2] = rep.qpos[k]
+        d.qvel[:] = 0.0
+        d.mocap_pos[self._target, :2] = to_table(rep.target[k])
+        d.mocap_pos[self._target, 2] = self._tip_z
+        mujoco.mj_forward(self.model, d)
+        r = self.renderer
+        r.update_scene(d, camera=self.camera)
+        scene = r.scene
+        scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self._shadows
+        scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        paths = self._paths(rep)
+        width = max(1.5e-3, 1.2 * self.pixel)  # capsule radius [m]
+        _polyline(scene, paths["demo"], 0.8 * width, COLOURS["demo"])
+        kept = paths["trail_index"]
+        idx = np.r_[kept[: np.searchsorted(kept, k, side="right")], k]
+        _polyline(scene, paths["trail"][idx], width, COLOURS["trail"], lift=0.2 * width)
+        push_line = ""
+        window = rep.push[min(j, k) : k + 1]
+        if window.size and rep.push_unit:
+            magnitude = np.linalg.norm(window, axis=1)
+            if magnitude.max() > 0:
+                f = window[int(np.argmax(magnitude))]
+                tip = d.site("pen_tip").xpos.copy()
+                scale = ARROW_SCALE[(rep.key.sim, rep.key.scenario)]
+                tip[2] = self._tip_z + 0.012
+                _arrow(scene, tip, tip + np.r_[scale * f, 0.0], 1.5 * width, COLOURS["arrow"])
+                push_line = f"{rep.key.scenario} {np.linalg.norm(f):.3g} {rep.push_unit}"
+        image = r.render()
+        lines = list(text) if text is not None else _caption(rep, time)
+        if push_line and text is None:
+            lines.append(push_line)
+        return self._font.write(image, lines, legend=self.width >= 240)
+
+    def _paths(self, rep: Replay) -> dict[str, np.ndarray]:
+        """The demonstration and the trail in table metres, thinned to about a pixel per segment."""
+        if self._cache is not None and self._cache[0] == id(rep):
+            return self._cache[1]
+        trail = to_table(rep.pos)
+        demo = to_table(rep.demo)
+        paths = {
+            "demo": demo[_thin(demo, self.pixel)],
+            "trail": trail,
+            "trail_index": _thin(trail, self.pixel),
+        }
+        self._cache = (id(rep), paths)
+        return paths
+
+
+def _check_size(model: mujoco.MjModel, width: int, height: int) -> None:
+    if int(width) != width or int(height) != height or width < 16 or height < 16:
+        raise ConfigError(f"frame size {width}×{height}: width and height must be whole numbers "
+                          "of pixels, at least 16")
+    bw, bh = model.vis.global_.offwidth, model.vis.global_.offheight
+    if width > bw or height > bh:
+        raise ConfigError(
+            f"frame size {width}×{height} is larger than the offscreen buffer {bw}×{bh} of "
+            f"models/scene.xml; choose a smaller size, or raise <visual><global offwidth=\"…\" "
+            f"offheight=\"…\"/> in models/scene.xml"
+        )
+
+
+def _open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
+    try:
+        return mujoco.Renderer(model, height=height, width=width)
+    except Exception as exc:
+        backend = os.environ.get("MUJOCO_GL", "unset")
+        raise RenderError(
+            f"no OpenGL backend for offscreen rendering (MUJOCO_GL={backend}): "
+            f"{type(exc).__name__}: {exc}. Renders are headless: set MUJOCO_GL=egl (or osmesa) "
+            "before Python starts, and install Mesa's libegl (Debian/Ubuntu: apt install libegl1 "
+            "libgl1-mesa-dri; for osmesa: libosmesa6)"
+        ) from exc
+
+
+def _thin(points: np.ndarray, spacing: float) -> np.ndarray:
+    """Indices of ``points`` (N, 2) at least ``spacing`` apart along the path; 0 and N−1 kept."""
+    keep = [0]
+    last = points[0]
+    for i in range(1, len(points)):
+        if np.hypot(*(points[i] - last)) >= spacing:
+            keep.append(i)
+            last = points[i]
+    if keep[-1] != len(points) - 1:
+        keep.append(len(points) - 1)
+    return np.asarray(keep)
+
+
+def _add_geom(scene: mujoco.MjvScene, kind: int, width: float, a: np.ndarray, b: np.ndarray,
+              rgba: Sequence[float]) -> None:
+    if scene.ngeom >= scene.maxgeom:
+        return
+    g = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(g, kind, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                        np.asarray(rgba, np.float32))
+    mujoco.mjv_connector(g, kind, width, a, b)
+    g.emission = 0.6
+    g.specular = 0.0
+    g.category = mujoco.mjtCatBit.mjCAT_DECOR
+    scene.ngeom += 1
+
+
+def _polyline(scene: mujoco.MjvScene, points: np.ndarray, radius: float,
+              rgba: Sequence[float], lift: float = 0.0) -> None:
+    """Capsules along ``points`` (n, 2) [table m], lying on the table."""
+    z = radius + lift
+    for a, b in itertools.pairwise(points):
+        if np.hypot(*(b - a)) > 1e-9:
+            _add_geom(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, np.r_[a, z], np.r_[b, z], rgba)
+
+
+def _arrow(scene: mujoco.MjvScene, a: np.ndarray, b: np.ndarray, width: float,
+           rgba: Sequence[float]) -> None:
+    if np.linalg.norm(b - a) > 1e-9:
+        _add_geom(scene, mujoco.mjtGeom.mjGEOM_ARROW, width, a, b, rgba)
+
+
+# --------------------------------------------------------------------------- text
+class _Fonts:
+    """Writes lines of text and a colour legend onto frames (Pillow, DejaVu Sans)."""
+
+    def __init__(self, height: int) -> None:
+        from PIL import ImageFont
+
+        self.size = max(9, round(height / 26))
+        path = _font_path()
+        if path is None:
+            self.font = ImageFont.load_default(self.size)
+            self.small = ImageFont.load_default(max(8, round(self.size * 0.8)))
+        else:
+            self.font = ImageFont.truetype(path, self.size)
+            self.small = ImageFont.truetype(path, max(8, round(self.size * 0.8)))
+
+    def write(self, image: np.ndarray, lines: Sequence[str], legend: bool = True) -> np.ndarray:
+        from PIL import Image, ImageDraw
+
+        im = Image.fromarray(image)
+        draw = ImageDraw.Draw(im)
+        pad = max(3, self.size // 3)
+        y = pad
+        stroke = max(1, self.size // 8)
+        for line in lines:
+            draw.text((pad, y), line, font=self.font, fill="white", stroke_width=stroke,
+                      stroke_fill="black")
+            y += round(self.size * 1.25)
+        if legend:
+            x, y = pad, im.height - pad - round(self.small.size * 1.2)
+            for label, rgba in (("demonstration", COLOURS["demo"]), ("pen tip", COLOURS["trail"]),
+                                ("target", (0.1, 0.6, 0.2, 1.0)), ("push", COLOURS["arrow"])):
+                colour = tuple(round(255 * c) for c in rgba[:3])
+                s = self.small.size
+                draw.rectangle((x, y + s // 4, x + s - 2, y + s - 2 + s // 4), fill=colour,
+                               outline="black")
+                x += s + 2
+                draw.text((x, y), label, font=self.small, fill="white", stroke_width=stroke,
+                          stroke_fill="black")
+                x += round(draw.textlength(label, font=self.small)) + s
+        return np.asarray(im)
+
+
+def _font_path() -> str | None:
+    try:
+        import matplotlib
+
+        path = Path(matplotlib.get_data_path()) / "fonts" / "ttf" / "DejaVuSans.ttf"
+    except ImportError:  # pragma: no cover - matplotlib is a dependency
+        return None
+    return str(path) if path.exists() else None
+
+
+def _title(key: TrialKey) -> str:
+    return f"{key.method} · {key.shape} · {key.scenario} #{key.index}"
+
+
+def _caption(rep: Replay, time: float) -> list[str]:
+    key = rep.key
+    sim = f"arm {key.embodiment} / {key.ik}" if key.sim == "arm" else "kinematic point"
+    end = f"  (end: {rep.status})" if time >= rep.duration - 1e-9 else ""
+    return [_title(key), f"{sim}  seed {key.seed}", f"t = {time:5.2f} s{end}"]
+
+
+# --------------------------------------------------------------------------- writers
+def _prepare_output(output: str | Path) -> tuple[Path, str, Path]:
+    """Check that ``output`` has a known suffix and can be written; returns (path, kind, tmp).
+
+    The frames go to a hidden temporary file beside it, renamed at the end, so that a failed
+    render leaves no half-written file.
+    """
+    path = Path(output)
+    suffix = path.suffix.lower()
+    if suffix not in FORMATS:
+        raise ConfigError(f"output {str(path)!r}: unknown format {suffix or '(no suffix)'}; "
+                          f"the output must end in {', '.join(FORMATS)}")
+    if path.is_dir():
+        raise ConfigError(f"output {str(path)!r} is a directory; give a file name ending in "
+                          f"{', '.join(FORMATS)}")
+    tmp = path.with_name(f".{path.stem}.partial{suffix}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb"):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"cannot write {str(path)!r}: {exc.strerror or exc}; choose a writable "
+                          "path (-o/--output)") from None
+    return path, FORMATS[suffix], tmp
+
+
+def _write_video(tmp: Path, frames: Iterable[np.ndarray], fps: float) -> None:
+    if tmp.suffix.lower() == ".gif":
+        _write_gif(tmp, frames, fps)
+        return
+    import imageio.v2 as imageio
+
+    with imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                            pixelformat="yuv420p", macro_block_size=1, quality=7,
+                            ffmpeg_log_level="error") as writer:
+        for f in frames:
+            writer.append_data(f)
+
+
+def _write_gif(tmp: Path, frames: Iterable[np.ndarray], fps: float) -> None:
+    """An animated GIF with one palette (from the first frame), looping, in real time.
+
+    Delays are whole centiseconds; they alternate so that the clip's length is right (12 fps:
+    80 and 90 ms). Pillow merges identical consecutive frames into one longer frame.
+    """
+    from PIL import Image
+
+    images: list[Image.Image] = []
+    palette: Image.Image | None = None
+    for f in frames:
+        im = Image.fromarray(f)
+        if palette is None:
+            palette = im.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
+        images.append(im.quantize(palette=palette, dither=Image.Dither.NONE))
+    n = len(images)
+    ticks = np.rint(np.arange(n + 1) * 100.0 / fps).astype(int)
+    durations = [10 * max(1, int(d)) for d in np.diff(ticks)]
+    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], loop=0,
+                   duration=durations, optimize=False, disposal=1)
+
+
+def _write_png(tmp: Path, image: np.ndarray) -> None:
+    from PIL import Image
+
+    Image.fromarray(image).save(tmp, format="PNG", optimize=True)
+
+
+def _finish(tmp: Path, path: Path) -> Path:
+    tmp.replace(path)
+    return path
+
+
+# --------------------------------------------------------------------------- the API
+def _check_playback(kind: str, suffix: str, fps: float, speed: float, time: float | None) -> None:
+    if not (fps > 0 and math.isfinite(fps)):
+        raise ConfigError(f"fps must be a positive number, got {fps}")
+    if not (speed > 0 and math.isfinite(speed)):
+        raise ConfigError(f"speed must be a positive number (1 = real time), got {speed}")
+    if suffix == ".gif" and fps > GIF_MAX_FPS:
+        raise ConfigError(f"a GIF plays at most {GIF_MAX_FPS:g} fps (its delays are whole "
+                          f"centiseconds), got {fps:g}; lower --fps or write an .mp4")
+    if time is not None:
+        if kind != "still":
+            raise ConfigError("time picks one still: write a .png (a video shows the whole trial)")
+        if not (time >= 0 and math.isfinite(time)):
+            raise ConfigError(f"time must be >= 0 [s], got {time}")
+
+
+def render_trial(
+    method: Any,
+    shape: str | Shape,
+    scenario: str = "none",
+    index: int = 0,
+    *,
+    seed: int = 0,
+    sim: str = "arm",
+    embodiment: str = "default",
+    ik: str = "dls",
+    overrides: Mapping[str, Any] | None = None,
+    hyper: Mapping[str, Any] | None = None,
+    dataset: Dataset | None = None,
+    output: str | Path = "trial.mp4",
+    width: int = 640,
+    height: int = 480,
+    fps: float = 30.0,
+    camera: str = "top",
+    time: float | None = None,
+    speed: float = 1.0,
+    shadows: bool = False,
+) -> Path:
+    """Run one trial and render it to a video (``.mp4``, ``.gif``) or a still (``.png``).
+
+    The trial runs once, through :func:`~armbench.trial.run_trial` with the same arguments a
+    sweep would use, and the picture replays that run (see the module docstring).
+
+    Args:
+        method: a registered name, ``module:Class``, a method class or an instance.
+        shape: a shape name of ``dataset`` (LASA by default) or a :class:`~armbench.data.Shape`.
+        scenario: ``none``, ``start``, ``push``, ``continuous-push`` or ``moving-target``.
+        index: the trial index k.
+        seed: the seed of the parameter draws.
+        sim: ``arm`` (the measured arm) or ``kinematic`` (the point, with the arm posed on it).
+        embodiment: arm embodiment preset.
+        ik: differential-IK solver, ``dls`` or ``mink`` (arm only).
+        overrides: embodiment parameter overrides.
+        hyper: the method's hyper-parameters.
+        dataset: the data set ``shape`` is looked up in.
+        output: the file to write; its suffix picks the format.
+        width, height: frame size [px] (even, for ``.mp4``).
+        fps: video frames per second.
+        camera: ``top`` or ``perspective``.
+        time: for a ``.png``, the motion time to show [s] (default: the end).
+        speed: playback rate (1 = real time, 2 = twice as fast).
+        shadows: draw shadows (slow in software).
+
+    Returns:
+        The path written.
+
+    Raises:
+        ConfigError: an unknown format, an unwritable path, a bad size, fps, speed or time.
+        UnknownNameError: an unknown camera, method, shape, scenario, embodiment or solver.
+        RenderError: no OpenGL backend, or a trial that failed before moving.
+    """
+    return _render_trial(method, shape, scenario, index, seed=seed, sim=sim,
+                         embodiment=embodiment, ik=ik, overrides=overrides, hyper=hyper,
+                         dataset=dataset, output=output, width=width, height=height, fps=fps,
+                         camera=camera, time=time, speed=speed, shadows=shadows)
+
+
+def _render_trial(method: Any, shape: str | Shape, scenario: str, index: int, *, seed: int,
+                  sim: str, embodiment: str, ik: str, overrides: Mapping[str, Any] | None,
+                  hyper: Mapping[str, Any] | None, dataset: Dataset | None, output: str | Path,
+                  width: int, height: int, fps: float, camera: str, time: float | None,
+                  speed: float, shadows: bool,
+                  check: Callable[[TrialResult], None] | None = None) -> Path:
+    """:func:`render_trial`, with ``check`` called on the trial's result before drawing."""
+    path, kind, tmp = _prepare_output(output)
+    try:
+        _check_playback(kind, path.suffix.lower(), fps, speed, time)
+        if path.suffix.lower() == ".mp4" and (width % 2 or height % 2):
+            raise ConfigError(f"an .mp4 needs an even width and height, got {width}×{height}")
+        emb = get_embodiment(embodiment, overrides)
+        with Painter(emb, width, height, camera, shadows) as painter:  # fails early: no GL
+            rep, result = _run_and_replay(method, shape, scenario, index, seed=seed, sim=sim,
+                                          embodiment=embodiment, ik=ik, overrides=overrides,
+                                          hyper=hyper, dataset=dataset)
+            if check is not None:
+                check(result)
+            if kind == "still":
+                at = rep.duration if time is None else time
+                if at > rep.duration + 1e-9:
+                    raise ConfigError(f"time {at:g} s is after the end of the trial "
+                                      f"({rep.duration:.3f} s)")
+                _write_png(tmp, painter.frame(rep, at, since=max(0.0, at - speed / fps)))
+            else:
+                _write_video(tmp, _frames(painter, rep, fps, speed), fps)
+        return _finish(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _frames(painter: Painter, rep: Replay, fps: float, speed: float) -> Iterator[np.ndarray]:
+    prev = None
+    for t in frame_times(rep.duration, fps, speed):
+        yield painter.frame(rep, float(t), since=prev)
+        prev = float(t)
+
+
+def _run_and_replay(method: Any, shape: str | Shape, scenario: str, index: int, *, seed: int,
+                    sim: str, embodiment: str | None, ik: str | None,
+                    overrides: Mapping[str, Any] | None, hyper: Mapping[str, Any] | None,
+                    dataset: Dataset | None) -> tuple[Replay, TrialResult]:
+    """Run one trial and replay it on the arm that ran it (or, kinematic, the one given)."""
+    if sim not in ("arm", "kinematic"):
+        raise UnknownNameError("simulator", sim, ("arm", "kinematic"))
+    if isinstance(shape, Shape):
+        shape_obj = shape
+    else:
+        dataset = dataset if dataset is not None else load_dataset()
+        shape_obj = dataset[shape]
+    overrides = dict(overrides) if overrides else None
+    if sim == "arm":
+        simulator = ArmSimulator(embodiment or "default", ik or "dls", overrides)
+        emb = simulator.embodiment
+    else:
+        simulator, emb = get_simulator("kinematic"), get_embodiment(embodiment or "default",
+                                                                    overrides)
+    result = run_trial(method, shape_obj, scenario, index, sim=simulator, seed=seed,
+                       dataset=dataset, hyper=dict(hyper) if hyper else None)
+    return replay(result, shape_obj, emb), result
+
+
+def render_row(run_dir: str | Path, row: int, *, output: str | Path | None = None,
+               **options: Any) -> Path:
+    """Re-run row ``row`` of a run directory's results and render it.
+
+    The row's position is that of :func:`armbench.read_results` (and ``armbench export``),
+    counted from 0. The method's hyper-parameters, the embodiment's overrides and the data set
+    come from the run's recorded configuration. If the run stored trajectories, the re-run must
+    match the stored path; otherwise its step count and end time must match the row's. A
+    mismatch (another armbench version, a method that is not deterministic) is a warning: the
+    render shows the re-run.
+
+    Args:
+        run_dir: the run directory.
+        row: the row's position.
+        output: the file to write (default: ``METHOD_SHAPE_SCENARIO_INDEX.mp4``).
+        **options: the picture's options of :func:`render_trial` (``width``, ``height``,
+            ``fps``, ``camera``, ``time``, ``speed``, ``shadows``).
+
+    Raises:
+        StoreError: not a run directory.
+        ConfigError: no such row, or a row of another protocol version.
+    """
+    from armbench.sweep.store import Store
+
+    with Store(run_dir) as store:
+        table = store.table()
+        if not 0 <= row < len(table):
+            raise ConfigError(f"{run_dir} has {len(table)} rows (0–{len(table) - 1}), "
+                              f"no row {row}")
+        r = table.iloc[row]
+        key = tuple(r[c] for c in TrialKey.__dataclass_fields__)
+        config = store.get_meta("config") or {}
+        stored = store.trajectory(key)
+    if r["protocol"] != PROTOCOL_VERSION:
+        raise ConfigError(f"row {row} ran under protocol {r['protocol']}, this armbench runs "
+                          f"{PROTOCOL_VERSION}: its parameters cannot be drawn again")
+    name, overrides = _embodiment_of(r["embodiment"], config) if r["sim"] == "arm" else ("", None)
+    dataset = load_dataset(config["data"]) if config.get("data") else None
+    hyper = (config.get("hyper") or {}).get(r["method"])
+    if output is None:
+        output = f"{r['method']}_{r['shape']}_{r['scenario']}_{r['index']}.mp4"
+    expected = {"n_steps": int(r["n_steps"]), "t_end": float(r["t_end"]),
+                              "pos": None if stored is None else stored.get("pos")}
+    check = _stored_check(r["method"], r["shape"], r["scenario"], int(r["index"]), expected)
+    return _render_trial(r["method"], r["shape"], r["scenario"], int(r["index"]),
+                         seed=int(r["seed"]), sim=r["sim"], embodiment=name or "default",
+                         ik=r["ik"] or "dls", overrides=overrides, hyper=hyper, dataset=dataset,
+                         output=output, check=check, **options)
+
+
+def _stored_check(method: str, shape: str, scenario: str, index: int,
+                  expected: Mapping[str, Any]) -> Callable[[TrialResult], None]:
+    """A check that warns when the re-run of a stored row differs from it."""
+
+    def check(result: TrialResult) -> None:
+        traj = result.trajectory
+        pos = expected["pos"]
+        if traj is None:
+            same = expected["n_steps"] == 0
+        elif pos is not None:
+            same = pos.shape == traj.pos.shape and bool(np.allclose(pos, traj.pos, rtol=0,
+                                                                    atol=REPLAY_TOLERANCE))
+        else:
+            same = len(traj) == expected["n_steps"] and math.isclose(
+                traj.duration, expected["t_end"], abs_tol=1e-9)
+        if not same:
+            warnings.warn(f"the re-run of {method} / {shape} / {scenario} #{index} differs from "
+                          "the stored row (another armbench version, or a method that is not "
+                          "deterministic?); the render shows the re-run", RuntimeWarning,
+                          stacklevel=4)
+
+    return check
+
+
+def _embodiment_of(label: str, config: Mapping[str, Any]) -> tuple[str, dict[str, Any] | None]:
+    """The preset and overrides behind an embodiment label of a results row."""
+    for s in config.get("sims", ()):
+        if s.get("sim") == "arm":
+            emb = get_embodiment(s.get("embodiment") or "default", s.get("overrides") or None)
+            if emb.name == label:
+                return s.get("embodiment") or "default", s.get("overrides") or None
+    name, _, rest = label.partition("[")
+    return name, parse_overrides(rest.rstrip("]")) or None
+
+
+def render_sheet(
+    methods: str | Sequence[str] = "linear",
+    shapes: str | Sequence[str] = "all",
+    scenario: str = "none",
+    index: int = 0,
+    *,
+    seed: int = 0,
+    sim: str = "arm",
+    embodiment: str = "default",
+    ik: str = "dls",
+    overrides: Mapping[str, Any] | None = None,
+    hyper: Mapping[str, Mapping[str, Any]] | None = None,
+    dataset: Dataset | None = None,
+    output: str | Path = "sheet.png",
+    width: int = 240,
+    height: int = 180,
+    columns: int | None = None,
+    camera: str = "top",
+    shadows: bool = False,
+    progress: bool = False,
+) -> Path:
+    """A contact sheet: the final frame of one trial per method × shape, as tiles of one PNG.
+
+    Typical sheets are one method on every shape (``shapes="all"``) or every method on one shape
+    (``methods="all"``). Each tile is labelled with the method, shape, scenario and status.
+
+    Args:
+        methods: comma-separated method names (``"all"``: every registered method) or a list.
+        shapes: comma-separated shape names (``"all"``: every shape) or a list.
+        scenario, index, seed, sim, embodiment, ik, overrides, dataset: the trials, as in
+            :func:`render_trial`.
+        hyper: hyper-parameters per method name.
+        output: the ``.png`` to write.
+        width, height: the size of one tile [px].
+        columns: tiles per row (default: about square).
+        camera: ``top`` or ``perspective``.
+        shadows: draw shadows.
+        progress: print one line per tile on stderr.
+
+    Returns:
+        The path written.
+    """
+    from PIL import Image
+
+    from armbench.methods.base import list_methods
+
+    path, kind, tmp = _prepare_output(output)
+    try:
+        if kind != "still":
+            raise ConfigError(f"a contact sheet is a .png, got {path.name!r}")
+        dataset = dataset if dataset is not None else load_dataset()
+        if isinstance(methods, str):
+            method_list = (list_methods() if methods == "all"
+                           else [m.strip() for m in methods.split(",") if m.strip()])
+        else:
+            method_list = list(methods)
+        if not method_list:
+            raise ConfigError("no method given for the contact sheet")
+        shape_list = resolve_names("shape", shapes, list(dataset))
+        emb = get_embodiment(embodiment, overrides)
+        tiles = [(m, s) for m in method_list for s in shape_list]
+        cols = columns or math.ceil(math.sqrt(len(tiles) * height / width))
+        rows = math.ceil(len(tiles) / cols)
+        sheet = Image.new("RGB", (cols * width, rows * height), "white")
+        with Painter(emb, width, height, camera, shadows) as painter:
+            for i, (m, s) in enumerate(tiles):
+                rep, result = _run_and_replay(
+                    m, s, scenario, index, seed=seed, sim=sim, embodiment=embodiment, ik=ik,
+                    overrides=overrides, hyper=(hyper or {}).get(m), dataset=dataset)
+                label = [f"{m} · {s}", f"{scenario} #{index} · {result.status}"]
+                tile = painter.frame(rep, rep.duration, since=None, text=label)
+                sheet.paste(Image.fromarray(tile), ((i % cols) * width, (i // cols) * height))
+                if progress:
+                    print(f"[{i + 1}/{len(tiles)}] {m} {s}: {result.status}", file=sys.stderr)
+        sheet.save(tmp, format="PNG", optimize=True)
+        return _finish(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+# --------------------------------------------------------------------------- gallery
+#: What ``renders/`` holds: file name → render options.
+GALLERY: dict[str, dict[str, Any]] = {
+    "push.gif": dict(method="linear", shape="Angle", scenario="push", index=3),
+    "continuous-push.gif": dict(method="linear", shape="Sshape", scenario="continuous-push",
+                                index=1),
+    "moving-target.gif": dict(method="linear", shape="GShape", scenario="moving-target", index=2,
+                              camera="perspective"),
+    "push-perspective.png": dict(method="linear", shape="Angle", scenario="push", index=3,
+                                 camera="perspective", width=640, height=480, time=1.6),
+}
+#: The gallery's videos: small enough that ``renders/`` stays under 5 MB.
+GALLERY_VIDEO = dict(width=320, height=240, fps=12)
+
+
+def make_gallery(folder: str | Path = "renders", progress: bool = True) -> list[Path]:
+    """Write the gallery of ``renders/``: a few GIFs and stills, and a contact sheet.
+
+    Args:
+        folder: where to write.
+        progress: print one line per file on stderr.
+
+    Returns:
+        The files written.
+    """
+    folder = Path(folder)
+    written = []
+    for name, spec in GALLERY.items():
+        opts = {**(GALLERY_VIDEO if name.endswith(".gif") else {}), **spec}
+        m, s = opts.pop("method"), opts.pop("shape")
+        written.append(render_trial(m, s, output=folder / name, **opts))
+        if progress:
+            print(f"written {written[-1]}", file=sys.stderr)
+    written.append(render_sheet("linear", "all", "none", output=folder / "sheet-linear.png",
+                                width=160, height=120, columns=6))
+    if progress:
+        print(f"written {written[-1]}", file=sys.stderr)
+    return written
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m armbench.render --gallery DIR``: regenerate the gallery."""
+    parser = argparse.ArgumentParser(prog="python -m armbench.render",
+                                     description="Regenerate the render gallery "
+                                                 "(`armbench render` renders single trials).")
+    parser.add_argument("--gallery", required=True, metavar="DIR", help="folder to write")
+    args = parser.parse_args(argv)
+    try:
+        paths = make_gallery(args.gallery)
+    except ArmbenchError as exc:
+        print(f"armbench: error: {exc}", file=sys.stderr)
+        return 2
+    total = sum(p.stat().st_size for p in paths)
+    print(f"{len(paths)} files, {total / 1e6:.2f} MB in {args.gallery}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
