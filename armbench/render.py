@@ -44,7 +44,6 @@ The gallery in ``renders/`` is made by one command::
 from __future__ import annotations
 
 import argparse
-import itertools
 import math
 import os
 import sys
@@ -69,6 +68,7 @@ from armbench.trial import TrialKey, TrialResult, run_trial
 
 __all__ = [
     "ARROW_SCALE",
+    "CLOSEUP",
     "COLOURS",
     "FORMATS",
     "REPLAY_TOLERANCE",
@@ -92,17 +92,22 @@ COLOURS: dict[str, tuple[float, float, float, float]] = {
     "trail": (0.05, 0.35, 0.95, 1.0),
     "arrow": (0.95, 0.08, 0.08, 1.0),
 }
+_RGBA = {k: np.asarray(v, np.float32) for k, v in COLOURS.items()}
 #: Arrow length per unit of push [m of table per unit]: the arm's forces [N] (a 50 ms pulse needs
 #: some 10–100 N, a continuous push 1–10 N, hence two scales); the kinematic point's push
 #: displacement [mm] and continuous-push velocity [mm/s] are drawn to the table's scale.
 ARROW_SCALE: dict[tuple[str, str], float] = {
-    ("arm", "push"): 1.5e-3,
+    ("arm", "push"): 1e-3,
     ("arm", "continuous-push"): 1e-2,
     ("kinematic", "push"): SCALE,
     ("kinematic", "continuous-push"): SCALE,
 }
 #: The largest distance between the replayed pen tip and the measured path [LASA mm].
 REPLAY_TOLERANCE = 1e-6
+#: The camera armbench adds to the scene's: straight down on the trial's paths.
+CLOSEUP = "closeup"
+#: The inset's side, as a fraction of the frame's height.
+INSET = 0.45
 #: GIF delays are whole centiseconds, and viewers slow down delays below 20 ms.
 GIF_MAX_FPS = 50.0
 
@@ -286,44 +291,62 @@ def frame_times(duration: float, fps: float, speed: float = 1.0) -> np.ndarray:
 
 # --------------------------------------------------------------------------- painter
 class Painter:
-    """Draws replayed trials with one offscreen MuJoCo renderer.
+    """Draws replayed trials with offscreen MuJoCo renderers.
+
+    The scene's cameras (``top``, ``perspective``) see the whole arm; the paths are small beside
+    it (a LASA shape spans some 60 mm, the arm 0.5 m), so those views carry an inset in their
+    upper right corner: the ``closeup`` view, straight down on the trial's paths with the arm
+    drawn translucent. ``closeup`` can also be the main view (the contact sheet's default).
 
     Args:
         embodiment: the arm to draw (its model is built from it).
         width, height: frame size [px]; at most the model's offscreen buffer (1280 × 960).
-        camera: a named camera of the scene (``top`` or ``perspective``).
+        camera: ``top``, ``perspective`` (the scene's cameras) or ``closeup``.
         shadows: draw shadows (about five times slower with a software renderer).
+        inset: add the ``closeup`` inset to the scene's cameras.
 
     Raises:
         UnknownNameError: no such camera.
-        ConfigError: a size that is not positive or exceeds the offscreen buffer.
+        ConfigError: a size that is not whole, below 16 pixels or beyond the offscreen buffer.
         RenderError: no OpenGL backend.
     """
 
     def __init__(self, embodiment: Embodiment | None = None, width: int = 640, height: int = 480,
-                 camera: str = "top", shadows: bool = False) -> None:
+                 camera: str = "top", shadows: bool = False, inset: bool = True) -> None:
         model = build_model(embodiment or get_embodiment())
-        cameras = [model.camera(i).name for i in range(model.ncam)]
+        cameras = [*(model.camera(i).name for i in range(model.ncam)), CLOSEUP]
         if camera not in cameras:
             raise UnknownNameError("camera", camera, cameras)
         _check_size(model, width, height)
         self.model, self.width, self.height, self.camera = model, width, height, camera
-        self.renderer = _open_renderer(model, width, height)
         self.data = mujoco.MjData(model)
+        self.renderer = _open_renderer(model, width, height)
+        side = round(INSET * height) if inset and camera != CLOSEUP else 0
+        self.inset = _open_renderer(model, side, side) if side >= 16 else None
         self._target = int(model.body("target").mocapid[0])
         self._tip_z = ArmGeometry.from_model(model).tip_height
         self._shadows = shadows
         self._font = _Fonts(height)
-        # metres of table per pixel near the LASA origin: sets line widths
+        self._target_rgba = np.array([*model.geom("target").rgba[:3], 1.0], np.float32)
+        self._legend = [("demonstration", COLOURS["demo"]), ("pen tip", COLOURS["trail"]),
+                        ("target", tuple(self._target_rgba)), ("push", COLOURS["arrow"])]
+        arm = ("base", "upper_arm", "forearm", "pen")
+        self._arm_geoms = {model.geom(n).id for n in arm}
         mujoco.mj_forward(model, self.data)
-        cam = model.camera(camera).id
-        dist = float(np.linalg.norm(self.data.cam_xpos[cam] - np.r_[to_table(np.zeros(2)), 0.0]))
-        self.pixel = 2.0 * dist * math.tan(math.radians(model.cam_fovy[cam]) / 2.0) / height
-        self._cache: tuple[int, dict[str, np.ndarray]] | None = None
+        # the top of the forearm: the arrow lies on it, so that the arm does not hide it
+        self._over_arm = float(self.data.body("forearm").xpos[2] + model.geom("forearm").size[0])
+        if camera != CLOSEUP:  # metres of table per pixel near the LASA origin
+            cam = model.camera(camera).id
+            origin = np.r_[to_table(np.zeros(2)), 0.0]
+            dist = float(np.linalg.norm(self.data.cam_xpos[cam] - origin))
+            self.pixel = 2.0 * dist * math.tan(math.radians(model.cam_fovy[cam]) / 2.0) / height
+        self._cache: dict[tuple[int, str], Any] = {}
 
     def close(self) -> None:
-        """Free the renderer's OpenGL context."""
+        """Free the renderers' OpenGL contexts."""
         self.renderer.close()
+        if self.inset is not None:
+            self.inset.close()
 
     def __enter__(self) -> Painter:
         return self
@@ -342,54 +365,103 @@ class Painter:
             text: the lines to write (default: the trial's title, simulator and time).
         """
         k = rep.sample(time)
-        j = rep.sample(since) + 1 if since is not None else k
+        j = min(rep.sample(since) + 1, k) if since is not None else k
         d = self.data
         d.qpos[:2] = rep.qpos[k]
         d.qvel[:] = 0.0
         d.mocap_pos[self._target, :2] = to_table(rep.target[k])
         d.mocap_pos[self._target, 2] = self._tip_z
         mujoco.mj_forward(self.model, d)
-        r = self.renderer
-        r.update_scene(d, camera=self.camera)
-        scene = r.scene
+        push = rep.push[j : k + 1]
+        magnitude = np.linalg.norm(push, axis=1) if rep.push_unit else np.zeros(len(push))
+        force = push[int(np.argmax(magnitude))] if magnitude.size and magnitude.max() > 0 else None
+        if self.camera == CLOSEUP:
+            cam, pixel = self._closeup(rep, self.width / self.height, self.height)
+            image = self._draw(self.renderer, cam, pixel, rep, k, force, translucent=True)
+        else:
+            image = self._draw(self.renderer, self.camera, self.pixel, rep, k, force,
+                               translucent=False)
+            if self.inset is not None:
+                side = self.inset.height
+                cam, pixel = self._closeup(rep, 1.0, side)
+                small = self._draw(self.inset, cam, pixel, rep, k, force, translucent=True)
+                image = image.copy()
+                y0, x0 = 2, self.width - side - 2
+                image[y0 - 1 : y0 + side + 1, x0 - 1 : x0 + side + 1] = 255
+                image[y0 : y0 + side, x0 : x0 + side] = small
+        lines = list(text) if text is not None else _caption(rep, time)
+        if force is not None and text is None:
+            lines.append(f"{rep.key.scenario} {np.linalg.norm(force):.3g} {rep.push_unit}")
+        legend = self._legend if self.width >= 240 and text is None else ()
+        return self._font.write(image, lines, legend=legend)
+
+    def _draw(self, renderer: mujoco.Renderer, camera: str | tuple[mujoco.MjvCamera, float],
+              pixel: float, rep: Replay, k: int, force: np.ndarray | None, translucent: bool
+              ) -> np.ndarray:
+        if isinstance(camera, tuple):  # the orthographic close-up: fovy is its height [m]
+            camera, self.model.vis.global_.fovy = camera
+        renderer.update_scene(self.data, camera=camera)
+        scene = renderer.scene
         scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self._shadows
         scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-        paths = self._paths(rep)
-        width = max(1.5e-3, 1.2 * self.pixel)  # capsule radius [m]
-        _polyline(scene, paths["demo"], 0.8 * width, COLOURS["demo"])
-        kept = paths["trail_index"]
-        idx = np.r_[kept[: np.searchsorted(kept, k, side="right")], k]
-        _polyline(scene, paths["trail"][idx], width, COLOURS["trail"], lift=0.2 * width)
-        push_line = ""
-        window = rep.push[min(j, k) : k + 1]
-        if window.size and rep.push_unit:
-            magnitude = np.linalg.norm(window, axis=1)
-            if magnitude.max() > 0:
-                f = window[int(np.argmax(magnitude))]
-                tip = d.site("pen_tip").xpos.copy()
-                scale = ARROW_SCALE[(rep.key.sim, rep.key.scenario)]
-                tip[2] = self._tip_z + 0.012
-                _arrow(scene, tip, tip + np.r_[scale * f, 0.0], 1.5 * width, COLOURS["arrow"])
-                push_line = f"{rep.key.scenario} {np.linalg.norm(f):.3g} {rep.push_unit}"
-        image = r.render()
-        lines = list(text) if text is not None else _caption(rep, time)
-        if push_line and text is None:
-            lines.append(push_line)
-        return self._font.write(image, lines, legend=self.width >= 240)
+        if translucent:  # see the pen tip and the trail through the arm
+            for i in range(scene.ngeom):
+                g = scene.geoms[i]
+                if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid in self._arm_geoms:
+                    g.rgba[3] = 0.35
+        paths = self._paths(rep, pixel)
+        line = max(2.0, renderer.height / 120)  # [px]
+        _polyline(scene, paths["demo"], line, _RGBA["demo"])
+        _polyline(scene, _upto(*paths["trail"], k), line * 1.25, _RGBA["trail"])
+        if "target" in paths:  # where the target has moved so far
+            _polyline(scene, _upto(*paths["target"], k), line, self._target_rgba)
+        if force is not None:
+            radius = 0.8 * line * pixel
+            tip = np.r_[to_table(rep.pos[k]), self._over_arm + radius]
+            scale = ARROW_SCALE[(rep.key.sim, rep.key.scenario)]
+            _arrow(scene, tip, tip + np.r_[scale * force, 0.0], radius, COLOURS["arrow"])
+        return renderer.render()
 
-    def _paths(self, rep: Replay) -> dict[str, np.ndarray]:
-        """The demonstration and the trail in table metres, thinned to about a pixel per segment."""
-        if self._cache is not None and self._cache[0] == id(rep):
-            return self._cache[1]
-        trail = to_table(rep.pos)
-        demo = to_table(rep.demo)
-        paths = {
-            "demo": demo[_thin(demo, self.pixel)],
-            "trail": trail,
-            "trail_index": _thin(trail, self.pixel),
-        }
-        self._cache = (id(rep), paths)
-        return paths
+    def _paths(self, rep: Replay, pixel: float) -> dict[str, Any]:
+        """The paths to draw on the table [m], thinned to about a pixel a segment.
+
+        Returns:
+            ``demo``: the demonstration's kept points (m, 3); ``trail``: the whole pen-tip path
+            (N, 3) and the indices of its kept points; ``target`` (only if the target moves):
+            the same for the target's path. The trail lies just above the other two.
+        """
+        key = (id(rep), f"paths{pixel:.9g}")
+        if key not in self._cache:
+            demo = to_table(rep.demo)
+            paths: dict[str, Any] = {"demo": _on_table(demo[_thin(demo, pixel)], 5e-4)}
+            trail = to_table(rep.pos)
+            paths["trail"] = (_on_table(trail, 1e-3), _thin(trail, pixel))
+            if np.ptp(rep.target, axis=0).max() > 0:
+                target = to_table(rep.target)
+                paths["target"] = (_on_table(target, 5e-4), _thin(target, pixel))
+            self._cache[key] = paths
+        return self._cache[key]
+
+    def _closeup(self, rep: Replay, aspect: float, height: int
+                 ) -> tuple[tuple[mujoco.MjvCamera, float], float]:
+        """An orthographic camera straight down on the trial's paths (and the target's).
+
+        Returns:
+            The camera with the height it sees [m], and the size of a pixel [m].
+        """
+        key = (id(rep), f"closeup{aspect:.6g}/{height}")
+        if key not in self._cache:
+            pts = to_table(np.concatenate([rep.demo, rep.pos, rep.target]))
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            half = max((hi - lo)[1] / 2.0, (hi - lo)[0] / 2.0 / aspect) * 1.1 + 0.008  # [m]
+            cam = mujoco.MjvCamera()
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.orthographic = 1
+            cam.lookat[:] = [*(lo + hi) / 2.0, 0.0]
+            cam.azimuth, cam.elevation = 90.0, -90.0  # image up = +y, right = +x
+            cam.distance = 1.0  # above the arm; an orthographic view does not shrink with it
+            self._cache[key] = ((cam, 2.0 * half), 2.0 * half / height)
+        return self._cache[key]
 
 
 def _check_size(model: mujoco.MjModel, width: int, height: int) -> None:
@@ -406,16 +478,40 @@ def _check_size(model: mujoco.MjModel, width: int, height: int) -> None:
 
 
 def _open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
+    """A renderer whose offscreen buffer is the frame's size.
+
+    MuJoCo clears and resolves the whole (multisampled) buffer on every frame; the scene's
+    1280 × 960 buffer would double the cost of a 640 × 480 frame in a software renderer.
+    """
+    model.vis.global_.offwidth, model.vis.global_.offheight = width, height
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as exc:
-        backend = os.environ.get("MUJOCO_GL", "unset")
         raise RenderError(
-            f"no OpenGL backend for offscreen rendering (MUJOCO_GL={backend}): "
-            f"{type(exc).__name__}: {exc}. Renders are headless: set MUJOCO_GL=egl (or osmesa) "
-            "before Python starts, and install Mesa's libegl (Debian/Ubuntu: apt install libegl1 "
+            f"no OpenGL backend for offscreen rendering ({_backend()}): {type(exc).__name__}: "
+            f"{exc}. Renders are headless: set MUJOCO_GL=egl (or osmesa) before Python first "
+            "imports mujoco, and install Mesa's libegl (Debian/Ubuntu: apt install libegl1 "
             "libgl1-mesa-dri; for osmesa: libosmesa6)"
         ) from exc
+
+
+def _backend() -> str:
+    """MUJOCO_GL, and the backend MuJoCo picked when it was imported (they can differ)."""
+    env = os.environ.get("MUJOCO_GL", "unset")
+    cls = getattr(getattr(mujoco, "gl_context", None), "GLContext", None)
+    picked = getattr(cls, "__module__", "none").removeprefix("mujoco.")
+    return f"MUJOCO_GL={env}, MuJoCo's backend: {picked}"
+
+
+def _on_table(points: np.ndarray, z: float) -> np.ndarray:
+    """Table points (n, 2) [m] at height ``z`` [m], (n, 3)."""
+    return np.column_stack([points, np.full(len(points), z)])
+
+
+def _upto(points: np.ndarray, kept: np.ndarray, k: int) -> np.ndarray:
+    """The kept points of a path up to sample ``k``, ending on sample ``k``."""
+    n = int(np.searchsorted(kept, k, side="right"))
+    return points[kept[:n]] if kept[n - 1] == k else points[np.r_[kept[:n], k]]
 
 
 def _thin(points: np.ndarray, spacing: float) -> np.ndarray:
@@ -431,76 +527,135 @@ def _thin(points: np.ndarray, spacing: float) -> np.ndarray:
     return np.asarray(keep)
 
 
+_ZERO3 = np.zeros(3)
+_EYE9 = np.eye(3).ravel()
+
+
 def _add_geom(scene: mujoco.MjvScene, kind: int, width: float, a: np.ndarray, b: np.ndarray,
-              rgba: Sequence[float]) -> None:
+              rgba: np.ndarray) -> None:
+    """A connector geom from ``a`` to ``b`` (3,) [m]; ``rgba`` (4,) float32."""
     if scene.ngeom >= scene.maxgeom:
         return
     g = scene.geoms[scene.ngeom]
-    mujoco.mjv_initGeom(g, kind, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
-                        np.asarray(rgba, np.float32))
+    mujoco.mjv_initGeom(g, kind, _ZERO3, _ZERO3, _EYE9, rgba)
     mujoco.mjv_connector(g, kind, width, a, b)
     g.emission = 0.6
-    g.specular = 0.0
     g.category = mujoco.mjtCatBit.mjCAT_DECOR
     scene.ngeom += 1
 
 
-def _polyline(scene: mujoco.MjvScene, points: np.ndarray, radius: float,
-              rgba: Sequence[float], lift: float = 0.0) -> None:
-    """Capsules along ``points`` (n, 2) [table m], lying on the table."""
-    z = radius + lift
-    for a, b in itertools.pairwise(points):
-        if np.hypot(*(b - a)) > 1e-9:
-            _add_geom(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, np.r_[a, z], np.r_[b, z], rgba)
+def _polyline(scene: mujoco.MjvScene, points: np.ndarray, width: float, rgba: np.ndarray) -> None:
+    """Lines ``width`` pixels wide through ``points`` (n, 3) [m]."""
+    line = mujoco.mjtGeom.mjGEOM_LINE
+    for i in range(len(points) - 1):
+        _add_geom(scene, line, width, points[i], points[i + 1], rgba)
 
 
-def _arrow(scene: mujoco.MjvScene, a: np.ndarray, b: np.ndarray, width: float,
+def _arrow(scene: mujoco.MjvScene, a: np.ndarray, b: np.ndarray, radius: float,
            rgba: Sequence[float]) -> None:
-    if np.linalg.norm(b - a) > 1e-9:
-        _add_geom(scene, mujoco.mjtGeom.mjGEOM_ARROW, width, a, b, rgba)
+    """An arrow from ``a`` to ``b`` [m]: a capsule shaft and a two-stroke head, to scale.
+
+    (MuJoCo's own arrow geom draws shorter than the connector it is given.)
+    """
+    v = b - a
+    length = float(np.linalg.norm(v))
+    if length < 1e-9:
+        return
+    rgba = np.asarray(rgba, np.float32)
+    capsule = mujoco.mjtGeom.mjGEOM_CAPSULE
+    _add_geom(scene, capsule, radius, a, b, rgba)
+    head = min(0.35 * length, 0.015)
+    back = -v / length * head
+    for sign in (1.0, -1.0):
+        c, s = math.cos(0.5), sign * math.sin(0.5)
+        side = np.array([c * back[0] - s * back[1], s * back[0] + c * back[1], 0.0])
+        _add_geom(scene, capsule, radius, b, b + side, rgba)
 
 
 # --------------------------------------------------------------------------- text
 class _Fonts:
-    """Writes lines of text and a colour legend onto frames (Pillow, DejaVu Sans)."""
+    """Writes lines of text and a colour legend onto frames (Pillow, DejaVu Sans).
+
+    Each distinct line is drawn once and then pasted: most lines (the title, the legend) repeat
+    on every frame.
+    """
 
     def __init__(self, height: int) -> None:
         from PIL import ImageFont
 
         self.size = max(9, round(height / 26))
+        small = max(8, round(self.size * 0.8))
         path = _font_path()
         if path is None:
-            self.font = ImageFont.load_default(self.size)
-            self.small = ImageFont.load_default(max(8, round(self.size * 0.8)))
+            self.font, self.small = ImageFont.load_default(self.size), ImageFont.load_default(small)
         else:
-            self.font = ImageFont.truetype(path, self.size)
-            self.small = ImageFont.truetype(path, max(8, round(self.size * 0.8)))
+            self.font, self.small = ImageFont.truetype(path, self.size), ImageFont.truetype(path,
+                                                                                            small)
+        self.pad = max(3, self.size // 3)
+        self._patches: dict[tuple[str, int, tuple[int, ...] | None], np.ndarray] = {}
 
-    def write(self, image: np.ndarray, lines: Sequence[str], legend: bool = True) -> np.ndarray:
-        from PIL import Image, ImageDraw
+    def _patch(self, text: str, small: bool = False,
+               swatch: tuple[int, ...] | None = None) -> np.ndarray:
+        """White text outlined in black (and a colour swatch before it), (h, w, 4) uint8."""
+        key = (text, int(small), swatch)
+        if key not in self._patches:
+            from PIL import Image, ImageDraw
 
-        im = Image.fromarray(image)
-        draw = ImageDraw.Draw(im)
-        pad = max(3, self.size // 3)
-        y = pad
-        stroke = max(1, self.size // 8)
-        for line in lines:
-            draw.text((pad, y), line, font=self.font, fill="white", stroke_width=stroke,
+            if len(self._patches) > 512:
+                self._patches.clear()
+            font = self.small if small else self.font
+            stroke = max(1, self.size // 8)
+            s = font.size
+            left = s + 2 if swatch else 0
+            probe = ImageDraw.Draw(Image.new("RGBA", (1, 1)))
+            right, bottom = probe.textbbox((stroke, stroke), text, font=font,
+                                           stroke_width=stroke)[2:]
+            im = Image.new("RGBA", (left + right + stroke, max(bottom + stroke, s + 2)),
+                           (0, 0, 0, 0))
+            draw = ImageDraw.Draw(im)
+            if swatch:
+                draw.rectangle((0, s // 4, s - 2, s - 2 + s // 4), fill=swatch, outline="black")
+            draw.text((left + stroke, stroke), text, font=font, fill="white", stroke_width=stroke,
                       stroke_fill="black")
+            self._patches[key] = np.asarray(im)
+        return self._patches[key]
+
+    @staticmethod
+    def _paste(image: np.ndarray, patch: np.ndarray, x: int, y: int) -> None:
+        h = min(patch.shape[0], image.shape[0] - y)
+        w = min(patch.shape[1], image.shape[1] - x)
+        if h <= 0 or w <= 0:
+            return
+        alpha = patch[:h, :w, 3:4].astype(np.float32) / 255.0
+        region = image[y : y + h, x : x + w]
+        region[:] = (patch[:h, :w, :3] * alpha + region * (1.0 - alpha)).astype(np.uint8)
+
+    def write(self, image: np.ndarray, lines: Sequence[str],
+              legend: Sequence[tuple[str, Sequence[float]]] = ()) -> np.ndarray:
+        """``lines`` at the top left and a colour ``legend`` (label, rgba) along the bottom."""
+        out = np.array(image, copy=True)
+        pad, y = self.pad, self.pad
+        for line in lines:
+            patch = self._patch(line)
+            self._paste(out, patch, pad, y)
             y += round(self.size * 1.25)
-        if legend:
-            x, y = pad, im.height - pad - round(self.small.size * 1.2)
-            for label, rgba in (("demonstration", COLOURS["demo"]), ("pen tip", COLOURS["trail"]),
-                                ("target", (0.1, 0.6, 0.2, 1.0)), ("push", COLOURS["arrow"])):
-                colour = tuple(round(255 * c) for c in rgba[:3])
-                s = self.small.size
-                draw.rectangle((x, y + s // 4, x + s - 2, y + s - 2 + s // 4), fill=colour,
-                               outline="black")
-                x += s + 2
-                draw.text((x, y), label, font=self.small, fill="white", stroke_width=stroke,
-                          stroke_fill="black")
-                x += round(draw.textlength(label, font=self.small)) + s
-        return np.asarray(im)
+        patches = [self._patch(label, True, tuple(round(255 * c) for c in rgba[:3]))
+                   for label, rgba in legend]
+        rows: list[list[np.ndarray]] = [[]]
+        for patch in patches:  # wrap into rows that fit the frame
+            used = pad + sum(p.shape[1] + self.small.size for p in rows[-1])
+            if rows[-1] and used + patch.shape[1] > out.shape[1]:
+                rows.append([])
+            rows[-1].append(patch)
+        step = round(self.small.size * 1.3)
+        y = out.shape[0] - pad - step * len(rows)
+        for row in rows:
+            x = pad
+            for patch in row:
+                self._paste(out, patch, x, y)
+                x += patch.shape[1] + self.small.size
+            y += step
+        return out
 
 
 def _font_path() -> str | None:
@@ -521,7 +676,7 @@ def _caption(rep: Replay, time: float) -> list[str]:
     key = rep.key
     sim = f"arm {key.embodiment} / {key.ik}" if key.sim == "arm" else "kinematic point"
     end = f"  (end: {rep.status})" if time >= rep.duration - 1e-9 else ""
-    return [_title(key), f"{sim}  seed {key.seed}", f"t = {time:5.2f} s{end}"]
+    return [_title(key), f"{sim}  seed {key.seed}", f"t = {time:.2f} s{end}"]
 
 
 # --------------------------------------------------------------------------- writers

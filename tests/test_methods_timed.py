@@ -5,6 +5,7 @@ the target from each demonstration's start under the benchmark's end rule, follo
 demonstrations better than the linear attractor, batch = single motions, reaction to a push, a
 moving target, irregular call times, save/load, and the start blending of ``Multi_Models`` sets.
 The default run uses three shapes (one ``Multi_Models``); the ``slow`` test covers all 30.
+``lasa`` is the session fixture of ``conftest.py``.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import time
 import numpy as np
 import pytest
 
-from armbench.data import Shape, load_dataset
+from armbench import measures
+from armbench.data import Shape, Trajectory
 from armbench.errors import ConfigError, MethodError
 from armbench.methods import _blend
 from armbench.methods.base import get_method, load_method
@@ -97,19 +99,13 @@ def rollout(
     return {"paths": [np.array(p) for p in paths], "t_end": t_end, "v": np.array(vs), "target": target}
 
 
-def arc_resample(path: np.ndarray, m: int = 1000) -> np.ndarray:
-    """``m`` points spaced uniformly in arc length along ``path`` (n, 2)."""
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    if s[-1] <= 0:
-        return np.repeat(path[:1], m, axis=0)
-    u = np.linspace(0.0, s[-1], m)
-    return np.column_stack([np.interp(u, s, path[:, 0]), np.interp(u, s, path[:, 1])])
-
-
 def path_rmse(demo: np.ndarray, repro: np.ndarray) -> float:
-    """SPEC §6 measure 1: RMSE of the arc-length-resampled paths [mm]."""
-    a, b = arc_resample(demo), arc_resample(repro)
-    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
+    """SPEC §6 measure 1 (:func:`armbench.measures.path_rmse`) on two paths (n, 2) [mm]."""
+
+    def as_trajectory(path: np.ndarray) -> Trajectory:  # the measure reads positions only
+        return Trajectory(np.arange(len(path), dtype=float), path, np.zeros_like(path))
+
+    return measures.path_rmse(as_trajectory(demo), as_trajectory(repro))
 
 
 def demo_setup(shape: Shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -128,11 +124,6 @@ def reproduce(method, shape: Shape) -> tuple[list[float], list[float], np.ndarra
     ours = [path_rmse(d.pos, p) for d, p in zip(shape.demos, out["paths"], strict=True)]
     base = [path_rmse(d.pos, p) for d, p in zip(shape.demos, lin["paths"], strict=True)]
     return ours, base, out["t_end"]
-
-
-@pytest.fixture(scope="module")
-def lasa():
-    return load_dataset()
 
 
 _FITTED: dict[tuple[str, str], object] = {}

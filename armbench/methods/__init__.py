@@ -1,6 +1,7 @@
 """Motion generators: the contract, the registry, and the reference methods (SPEC §3, §8)."""
 
-from armbench.methods import linear  # noqa: F401  (registers)
+from armbench.methods import linear  # noqa: F401  (registers; linear first)
+from armbench.methods import nivf  # noqa: F401, I001
 from armbench.methods.base import (
     Method,
     MethodLike,
