@@ -44,6 +44,7 @@ The gallery in ``renders/`` is made by one command::
 from __future__ import annotations
 
 import argparse
+import inspect
 import math
 import os
 import sys
@@ -64,7 +65,7 @@ from armbench.sim.arm import ArmSimulator, servo_damping
 from armbench.sim.embodiment import Embodiment, build_model, get_embodiment, parse_overrides
 from armbench.sim.ik import site_jacobian
 from armbench.sim.workspace import SCALE, ArmGeometry, to_lasa, to_table
-from armbench.trial import TrialKey, TrialResult, run_trial
+from armbench.trial import KEY_COLUMNS, TrialKey, TrialResult, run_trial
 
 __all__ = [
     "ARROW_SCALE",
@@ -82,6 +83,7 @@ __all__ = [
     "render_trial",
     "replay",
     "replay_error",
+    "replay_trial",
 ]
 
 #: Output suffix → what is written.
@@ -394,6 +396,11 @@ class Painter:
             lines.append(f"{rep.key.scenario} {np.linalg.norm(force):.3g} {rep.push_unit}")
         legend = self._legend if self.width >= 240 and text is None else ()
         return self._font.write(image, lines, legend=legend)
+
+    def blank(self, text: Sequence[str]) -> np.ndarray:
+        """A grey frame with ``text``: a trial with nothing to show."""
+        image = np.full((self.height, self.width, 3), 96, np.uint8)
+        return self._font.write(image, text)
 
     def _draw(self, renderer: mujoco.Renderer, camera: str | tuple[mujoco.MjvCamera, float],
               pixel: float, rep: Replay, k: int, force: np.ndarray | None, translucent: bool
@@ -842,11 +849,12 @@ def _render_trial(method: Any, shape: str | Shape, scenario: str, index: int, *,
             raise ConfigError(f"an .mp4 needs an even width and height, got {width}×{height}")
         emb = get_embodiment(embodiment, overrides)
         with Painter(emb, width, height, camera, shadows) as painter:  # fails early: no GL
-            rep, result = _run_and_replay(method, shape, scenario, index, seed=seed, sim=sim,
-                                          embodiment=embodiment, ik=ik, overrides=overrides,
-                                          hyper=hyper, dataset=dataset)
+            result, shape_obj, ran_on = _run(method, shape, scenario, index, seed=seed, sim=sim,
+                                             embodiment=embodiment, ik=ik, overrides=overrides,
+                                             hyper=hyper, dataset=dataset)
             if check is not None:
                 check(result)
+            rep = replay(result, shape_obj, ran_on)
             if kind == "still":
                 at = rep.duration if time is None else time
                 if at > rep.duration + 1e-9:
@@ -867,11 +875,34 @@ def _frames(painter: Painter, rep: Replay, fps: float, speed: float) -> Iterator
         prev = float(t)
 
 
-def _run_and_replay(method: Any, shape: str | Shape, scenario: str, index: int, *, seed: int,
-                    sim: str, embodiment: str | None, ik: str | None,
-                    overrides: Mapping[str, Any] | None, hyper: Mapping[str, Any] | None,
-                    dataset: Dataset | None) -> tuple[Replay, TrialResult]:
-    """Run one trial and replay it on the arm that ran it (or, kinematic, the one given)."""
+def replay_trial(
+    method: Any,
+    shape: str | Shape,
+    scenario: str = "none",
+    index: int = 0,
+    *,
+    seed: int = 0,
+    sim: str = "arm",
+    embodiment: str = "default",
+    ik: str = "dls",
+    overrides: Mapping[str, Any] | None = None,
+    hyper: Mapping[str, Any] | None = None,
+    dataset: Dataset | None = None,
+) -> Replay:
+    """Run one trial (as :func:`render_trial` does) and return its replay, without drawing.
+
+    The arguments are those of :func:`render_trial`.
+    """
+    return replay(*_run(method, shape, scenario, index, seed=seed, sim=sim,
+                        embodiment=embodiment, ik=ik, overrides=overrides, hyper=hyper,
+                        dataset=dataset))
+
+
+def _run(method: Any, shape: str | Shape, scenario: str, index: int, *, seed: int, sim: str,
+         embodiment: str | None, ik: str | None, overrides: Mapping[str, Any] | None,
+         hyper: Mapping[str, Any] | None, dataset: Dataset | None
+         ) -> tuple[TrialResult, Shape, Embodiment]:
+    """Run one trial; returns it, its shape and the arm that ran it (kinematic: that poses it)."""
     if sim not in ("arm", "kinematic"):
         raise UnknownNameError("simulator", sim, ("arm", "kinematic"))
     if isinstance(shape, Shape):
@@ -884,11 +915,11 @@ def _run_and_replay(method: Any, shape: str | Shape, scenario: str, index: int, 
         simulator = ArmSimulator(embodiment or "default", ik or "dls", overrides)
         emb = simulator.embodiment
     else:
-        simulator, emb = get_simulator("kinematic"), get_embodiment(embodiment or "default",
-                                                                    overrides)
+        simulator = get_simulator("kinematic")
+        emb = get_embodiment(embodiment or "default", overrides)
     result = run_trial(method, shape_obj, scenario, index, sim=simulator, seed=seed,
                        dataset=dataset, hyper=dict(hyper) if hyper else None)
-    return replay(result, shape_obj, emb), result
+    return result, shape_obj, emb
 
 
 def render_row(run_dir: str | Path, row: int, *, output: str | Path | None = None,
@@ -921,7 +952,7 @@ def render_row(run_dir: str | Path, row: int, *, output: str | Path | None = Non
             raise ConfigError(f"{run_dir} has {len(table)} rows (0–{len(table) - 1}), "
                               f"no row {row}")
         r = table.iloc[row]
-        key = tuple(r[c] for c in TrialKey.__dataclass_fields__)
+        key = tuple(getattr(r[c], "item", lambda c=r[c]: c)() for c in KEY_COLUMNS)
         config = store.get_meta("config") or {}
         stored = store.trajectory(key)
     if r["protocol"] != PROTOCOL_VERSION:
@@ -933,12 +964,26 @@ def render_row(run_dir: str | Path, row: int, *, output: str | Path | None = Non
     if output is None:
         output = f"{r['method']}_{r['shape']}_{r['scenario']}_{r['index']}.mp4"
     expected = {"n_steps": int(r["n_steps"]), "t_end": float(r["t_end"]),
-                              "pos": None if stored is None else stored.get("pos")}
+                "pos": None if stored is None else stored.get("pos")}
     check = _stored_check(r["method"], r["shape"], r["scenario"], int(r["index"]), expected)
     return _render_trial(r["method"], r["shape"], r["scenario"], int(r["index"]),
                          seed=int(r["seed"]), sim=r["sim"], embodiment=name or "default",
                          ik=r["ik"] or "dls", overrides=overrides, hyper=hyper, dataset=dataset,
-                         output=output, check=check, **options)
+                         output=output, check=check, **_picture_options(options))
+
+
+#: The options of :func:`render_trial` that choose the picture, not the trial.
+_PICTURE = ("width", "height", "fps", "camera", "time", "speed", "shadows")
+
+
+def _picture_options(options: Mapping[str, Any]) -> dict[str, Any]:
+    """``options`` completed with :func:`render_trial`'s defaults."""
+    unknown = sorted(set(options) - set(_PICTURE))
+    if unknown:
+        raise TypeError(f"unexpected picture option(s) {', '.join(unknown)}; valid: "
+                        f"{', '.join(_PICTURE)}")
+    params = inspect.signature(render_trial).parameters
+    return {k: options.get(k, params[k].default) for k in _PICTURE}
 
 
 def _stored_check(method: str, shape: str, scenario: str, index: int,
@@ -993,7 +1038,7 @@ def render_sheet(
     width: int = 240,
     height: int = 180,
     columns: int | None = None,
-    camera: str = "top",
+    camera: str = CLOSEUP,
     shadows: bool = False,
     progress: bool = False,
 ) -> Path:
@@ -1011,7 +1056,7 @@ def render_sheet(
         output: the ``.png`` to write.
         width, height: the size of one tile [px].
         columns: tiles per row (default: about square).
-        camera: ``top`` or ``perspective``.
+        camera: ``closeup`` (the paths, large), ``top`` or ``perspective``.
         shadows: draw shadows.
         progress: print one line per tile on stderr.
 
@@ -1042,11 +1087,15 @@ def render_sheet(
         sheet = Image.new("RGB", (cols * width, rows * height), "white")
         with Painter(emb, width, height, camera, shadows) as painter:
             for i, (m, s) in enumerate(tiles):
-                rep, result = _run_and_replay(
+                result, shape_obj, ran_on = _run(
                     m, s, scenario, index, seed=seed, sim=sim, embodiment=embodiment, ik=ik,
                     overrides=overrides, hyper=(hyper or {}).get(m), dataset=dataset)
                 label = [f"{m} · {s}", f"{scenario} #{index} · {result.status}"]
-                tile = painter.frame(rep, rep.duration, since=None, text=label)
+                if result.trajectory is None:  # failed before moving: a grey tile says why
+                    tile = painter.blank([*label, result.reason[:60]])
+                else:
+                    rep = replay(result, shape_obj, ran_on)
+                    tile = painter.frame(rep, rep.duration, since=None, text=label)
                 sheet.paste(Image.fromarray(tile), ((i % cols) * width, (i // cols) * height))
                 if progress:
                     print(f"[{i + 1}/{len(tiles)}] {m} {s}: {result.status}", file=sys.stderr)

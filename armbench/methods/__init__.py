@@ -1,7 +1,9 @@
 """Motion generators: the contract, the registry, and the reference methods (SPEC §3, §8)."""
 
-from armbench.methods import linear  # noqa: F401  (registers; linear first)
-from armbench.methods import nivf  # noqa: F401, I001
+# importing registers; the order is the listing order: the baseline, then the paper's
+# participants, then the two extra references
+from armbench.methods import linear  # noqa: F401, I001
+from armbench.methods import dmp, promp, tpgmm, nivf  # noqa: F401, I001
 from armbench.methods.base import (
     Method,
     MethodLike,

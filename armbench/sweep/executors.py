@@ -50,13 +50,14 @@ class Limits:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
 
 
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
 #: How long a new worker process may take to start (import armbench) [s].
 START_SECONDS = 300.0
 
 
 def _child_main(conn: Any) -> None:
     """The loop of a worker process: receive a task, run it, send the result."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     from armbench.sweep.worker import run_task
 
     conn.send(("ready", None))  # imports done: the parent's task clocks start from here
@@ -103,6 +104,9 @@ class Supervisor:
         parent, child = self.ctx.Pipe()
         self.proc = self.ctx.Process(target=_child_main, args=(child,), daemon=True,
                                      name="armbench-worker")
+        # one BLAS thread per worker: processes are the parallelism (set before the child imports)
+        for var in _THREAD_VARS:
+            os.environ.setdefault(var, "1")
         self.proc.start()
         child.close()
         self.conn = parent
