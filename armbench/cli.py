@@ -203,14 +203,23 @@ def _print_summary(df: Any) -> None:
         print(summary_table(df).to_string())
 
 
-def cmd_quick(args: argparse.Namespace) -> int:
-    """The main job of ``make run``."""
-    from armbench.trial import run
+#: The shapes of ``armbench quick``: a simple, a curved, a cornered and a multi-model set.
+QUICK_SHAPES = "Angle,Sine,GShape,Multi_Models_2"
 
-    print("armbench quick: the linear baseline on every shape and scenario "
-          f"({args.trials} trials each, {args.sim} simulator)")
-    df = run(methods="linear", trials=args.trials, sim=args.sim, progress=not args.quiet)
+
+def cmd_quick(args: argparse.Namespace) -> int:
+    """The main job of ``make run``: a quick profile of the real benchmark, then its report."""
+    from armbench.report import make_report
+    from armbench.sweep import sweep
+
+    print(f"armbench quick: every reference method on {args.shapes}, all scenarios, "
+          f"{args.trials} trials each, the {args.sim} simulator -> {args.out}")
+    df = sweep(methods="all", shapes=args.shapes, trials=args.trials, sim=args.sim,
+               out=args.out, progress=not args.quiet)
     _print_summary(df)
+    report = make_report(args.out, partial=False)
+    print(f"\nresults: {args.out}/results.sqlite ({len(df)} trials); report: {report}")
+    print("the full benchmark: armbench run --out runs/full   (see README)")
     return 0
 
 
@@ -320,9 +329,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="report an incomplete run (a stopped sweep) instead of refusing it")
     p.set_defaults(func=cmd_report)
 
-    p = sub.add_parser("quick", help="the main job of `make run`: a quick benchmark")
+    p = sub.add_parser("quick", help="the main job of `make run`: a quick profile of the "
+                                     "benchmark and its report")
     p.add_argument("--trials", type=int, default=10, help="trials per scenario and shape")
-    p.add_argument("--sim", default="kinematic", choices=("kinematic", "arm"))
+    p.add_argument("--shapes", default=QUICK_SHAPES, help="shapes (default: %(default)s)")
+    p.add_argument("--sim", default="arm", help="simulator(s) (default: %(default)s)")
+    p.add_argument("--out", default="runs/quick", help="run directory (default: %(default)s)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_quick)
     return parser

@@ -12,7 +12,9 @@ shows the control step nearest its time; nothing is interpolated.
 What a frame shows (colours in :data:`COLOURS`):
 
 - the arm on its table (the scene of ``models/scene.xml``, seen from its ``top`` or ``perspective``
-  camera);
+  camera). A LASA shape spans some 60 mm and the arm 0.5 m, so these views carry an inset: the
+  ``closeup`` view, an orthographic camera straight down on the trial's paths with the arm drawn
+  translucent; ``closeup`` can also be the whole frame (the contact sheet's default);
 - the reference demonstration's path, drawn on the table (purple);
 - the realized pen-tip path as a trail that grows with the motion (blue);
 - the target, the scene's mocap body (green; it moves in ``moving-target``);
@@ -54,11 +56,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import mujoco
 import numpy as np
 
-from armbench.data import Dataset, Shape, load_dataset
 from armbench.errors import ArmbenchError, ConfigError, UnknownNameError, resolve_names
+
+try:
+    import mujoco
+except (AttributeError, ImportError, OSError, RuntimeError) as _exc:
+    # MUJOCO_GL picks an OpenGL backend when mujoco is first imported; one that cannot load
+    # (osmesa without libOSMesa, a misspelt name) fails the import itself
+    raise ArmbenchError(
+        f"mujoco cannot load its OpenGL backend (MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}): "
+        f"{type(_exc).__name__}: {_exc}. Set MUJOCO_GL=egl (or osmesa) and install Mesa's libegl "
+        "(Debian/Ubuntu: apt install libegl1 libgl1-mesa-dri; for osmesa: libosmesa6)"
+    ) from _exc
+
+from armbench.data import Dataset, Shape, load_dataset
 from armbench.scenarios import PROTOCOL_VERSION
 from armbench.sim import get_simulator
 from armbench.sim.arm import ArmSimulator, servo_damping
@@ -324,7 +337,11 @@ class Painter:
         self.data = mujoco.MjData(model)
         self.renderer = _open_renderer(model, width, height)
         side = round(INSET * height) if inset and camera != CLOSEUP else 0
-        self.inset = _open_renderer(model, side, side) if side >= 16 else None
+        try:
+            self.inset = _open_renderer(model, side, side) if side >= 16 else None
+        except RenderError:
+            self.renderer.close()
+            raise
         self._target = int(model.body("target").mocapid[0])
         self._tip_z = ArmGeometry.from_model(model).tip_height
         self._shadows = shadows
@@ -337,12 +354,15 @@ class Painter:
         mujoco.mj_forward(model, self.data)
         # the top of the forearm: the arrow lies on it, so that the arm does not hide it
         self._over_arm = float(self.data.body("forearm").xpos[2] + model.geom("forearm").size[0])
-        if camera != CLOSEUP:  # metres of table per pixel near the LASA origin
+        #: metres of table per pixel near the LASA origin (None: the close-up's depends on the trial)
+        self.pixel: float | None = None
+        if camera != CLOSEUP:
             cam = model.camera(camera).id
             origin = np.r_[to_table(np.zeros(2)), 0.0]
             dist = float(np.linalg.norm(self.data.cam_xpos[cam] - origin))
             self.pixel = 2.0 * dist * math.tan(math.radians(model.cam_fovy[cam]) / 2.0) / height
-        self._cache: dict[tuple[int, str], Any] = {}
+        self._cached_rep: Replay | None = None  # what _cache holds the paths and views of
+        self._cache: dict[str, Any] = {}
 
     def close(self) -> None:
         """Free the renderers' OpenGL contexts."""
@@ -397,6 +417,11 @@ class Painter:
         legend = self._legend if self.width >= 240 and text is None else ()
         return self._font.write(image, lines, legend=legend)
 
+    @property
+    def colours(self) -> list[tuple[float, ...]]:
+        """The colours armbench draws (the legend's), rgba."""
+        return [tuple(rgba) for _, rgba in self._legend]
+
     def blank(self, text: Sequence[str]) -> np.ndarray:
         """A grey frame with ``text``: a trial with nothing to show."""
         image = np.full((self.height, self.width, 3), 96, np.uint8)
@@ -429,6 +454,12 @@ class Painter:
             _arrow(scene, tip, tip + np.r_[scale * force, 0.0], radius, COLOURS["arrow"])
         return renderer.render()
 
+    def _cache_for(self, rep: Replay) -> dict[str, Any]:
+        """The cache of ``rep``'s paths and views (emptied when another replay is drawn)."""
+        if rep is not self._cached_rep:
+            self._cached_rep, self._cache = rep, {}
+        return self._cache
+
     def _paths(self, rep: Replay, pixel: float) -> dict[str, Any]:
         """The paths to draw on the table [m], thinned to about a pixel a segment.
 
@@ -437,8 +468,8 @@ class Painter:
             (N, 3) and the indices of its kept points; ``target`` (only if the target moves):
             the same for the target's path. The trail lies just above the other two.
         """
-        key = (id(rep), f"paths{pixel:.9g}")
-        if key not in self._cache:
+        key = f"paths{pixel:.9g}"
+        if key not in self._cache_for(rep):
             demo = to_table(rep.demo)
             paths: dict[str, Any] = {"demo": _on_table(demo[_thin(demo, pixel)], 5e-4)}
             trail = to_table(rep.pos)
@@ -456,8 +487,8 @@ class Painter:
         Returns:
             The camera with the height it sees [m], and the size of a pixel [m].
         """
-        key = (id(rep), f"closeup{aspect:.6g}/{height}")
-        if key not in self._cache:
+        key = f"closeup{aspect:.6g}/{height}"
+        if key not in self._cache_for(rep):
             pts = to_table(np.concatenate([rep.demo, rep.pos, rep.target]))
             lo, hi = pts.min(axis=0), pts.max(axis=0)
             half = max((hi - lo)[1] / 2.0, (hi - lo)[0] / 2.0 / aspect) * 1.1 + 0.008  # [m]
@@ -712,9 +743,11 @@ def _prepare_output(output: str | Path) -> tuple[Path, str, Path]:
     return path, FORMATS[suffix], tmp
 
 
-def _write_video(tmp: Path, frames: Iterable[np.ndarray], fps: float) -> None:
+def _write_video(tmp: Path, frames: Iterable[np.ndarray], fps: float,
+                 colours: Sequence[Sequence[float]] = ()) -> None:
+    """An ``.mp4`` (H.264, yuv420p) or, by ``tmp``'s suffix, a ``.gif`` of ``frames``."""
     if tmp.suffix.lower() == ".gif":
-        _write_gif(tmp, frames, fps)
+        _write_gif(tmp, frames, fps, colours)
         return
     import imageio.v2 as imageio
 
@@ -725,20 +758,28 @@ def _write_video(tmp: Path, frames: Iterable[np.ndarray], fps: float) -> None:
             writer.append_data(f)
 
 
-def _write_gif(tmp: Path, frames: Iterable[np.ndarray], fps: float) -> None:
-    """An animated GIF with one palette (from the first frame), looping, in real time.
+def _write_gif(tmp: Path, frames: Iterable[np.ndarray], fps: float,
+               colours: Sequence[Sequence[float]] = ()) -> None:
+    """An animated GIF with one palette, looping, in real time.
 
-    Delays are whole centiseconds; they alternate so that the clip's length is right (12 fps:
-    80 and 90 ms). Pillow merges identical consecutive frames into one longer frame.
+    The palette is the first frame's, plus shades of ``colours`` (rgba): what is drawn later (the
+    trail, the arrow) keeps its colour. Delays are whole centiseconds; they alternate so that the
+    clip's length is right (12 fps: 80 and 90 ms). Pillow merges identical consecutive frames.
     """
     from PIL import Image
 
+    extra = [tuple(round(255 * min(1.0, c * f + w)) for c in rgba[:3])
+             for rgba in colours for f, w in ((0.55, 0), (0.7, 0), (0.85, 0), (1, 0), (0.7, 0.3))]
     images: list[Image.Image] = []
     palette: Image.Image | None = None
     for f in frames:
         im = Image.fromarray(f)
         if palette is None:
-            palette = im.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
+            base = im.quantize(colors=256 - len(extra), method=Image.Quantize.MEDIANCUT)
+            entries = base.getpalette()[: 3 * (256 - len(extra))]  # type: ignore[index]
+            entries += [v for rgb in extra for v in rgb]
+            palette = Image.new("P", (1, 1))
+            palette.putpalette(entries)
         images.append(im.quantize(palette=palette, dither=Image.Dither.NONE))
     n = len(images)
     ticks = np.rint(np.arange(n + 1) * 100.0 / fps).astype(int)
@@ -795,6 +836,7 @@ def render_trial(
     time: float | None = None,
     speed: float = 1.0,
     shadows: bool = False,
+    inset: bool = True,
 ) -> Path:
     """Run one trial and render it to a video (``.mp4``, ``.gif``) or a still (``.png``).
 
@@ -820,6 +862,7 @@ def render_trial(
         time: for a ``.png``, the motion time to show [s] (default: the end).
         speed: playback rate (1 = real time, 2 = twice as fast).
         shadows: draw shadows (slow in software).
+        inset: show the ``closeup`` inset in the ``top`` and ``perspective`` views.
 
     Returns:
         The path written.
@@ -832,14 +875,14 @@ def render_trial(
     return _render_trial(method, shape, scenario, index, seed=seed, sim=sim,
                          embodiment=embodiment, ik=ik, overrides=overrides, hyper=hyper,
                          dataset=dataset, output=output, width=width, height=height, fps=fps,
-                         camera=camera, time=time, speed=speed, shadows=shadows)
+                         camera=camera, time=time, speed=speed, shadows=shadows, inset=inset)
 
 
 def _render_trial(method: Any, shape: str | Shape, scenario: str, index: int, *, seed: int,
                   sim: str, embodiment: str, ik: str, overrides: Mapping[str, Any] | None,
                   hyper: Mapping[str, Any] | None, dataset: Dataset | None, output: str | Path,
                   width: int, height: int, fps: float, camera: str, time: float | None,
-                  speed: float, shadows: bool,
+                  speed: float, shadows: bool, inset: bool,
                   check: Callable[[TrialResult], None] | None = None) -> Path:
     """:func:`render_trial`, with ``check`` called on the trial's result before drawing."""
     path, kind, tmp = _prepare_output(output)
@@ -847,8 +890,8 @@ def _render_trial(method: Any, shape: str | Shape, scenario: str, index: int, *,
         _check_playback(kind, path.suffix.lower(), fps, speed, time)
         if path.suffix.lower() == ".mp4" and (width % 2 or height % 2):
             raise ConfigError(f"an .mp4 needs an even width and height, got {width}×{height}")
-        emb = get_embodiment(embodiment, overrides)
-        with Painter(emb, width, height, camera, shadows) as painter:  # fails early: no GL
+        emb = get_embodiment(embodiment or "default", overrides)
+        with Painter(emb, width, height, camera, shadows, inset) as painter:  # fails early: no GL
             result, shape_obj, ran_on = _run(method, shape, scenario, index, seed=seed, sim=sim,
                                              embodiment=embodiment, ik=ik, overrides=overrides,
                                              hyper=hyper, dataset=dataset)
@@ -862,7 +905,7 @@ def _render_trial(method: Any, shape: str | Shape, scenario: str, index: int, *,
                                       f"({rep.duration:.3f} s)")
                 _write_png(tmp, painter.frame(rep, at, since=max(0.0, at - speed / fps)))
             else:
-                _write_video(tmp, _frames(painter, rep, fps, speed), fps)
+                _write_video(tmp, _frames(painter, rep, fps, speed), fps, painter.colours)
         return _finish(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -938,7 +981,7 @@ def render_row(run_dir: str | Path, row: int, *, output: str | Path | None = Non
         row: the row's position.
         output: the file to write (default: ``METHOD_SHAPE_SCENARIO_INDEX.mp4``).
         **options: the picture's options of :func:`render_trial` (``width``, ``height``,
-            ``fps``, ``camera``, ``time``, ``speed``, ``shadows``).
+            ``fps``, ``camera``, ``time``, ``speed``, ``shadows``, ``inset``).
 
     Raises:
         StoreError: not a run directory.
@@ -952,7 +995,7 @@ def render_row(run_dir: str | Path, row: int, *, output: str | Path | None = Non
             raise ConfigError(f"{run_dir} has {len(table)} rows (0–{len(table) - 1}), "
                               f"no row {row}")
         r = table.iloc[row]
-        key = tuple(getattr(r[c], "item", lambda c=r[c]: c)() for c in KEY_COLUMNS)
+        key = tuple(r[c].item() if isinstance(r[c], np.generic) else r[c] for c in KEY_COLUMNS)
         config = store.get_meta("config") or {}
         stored = store.trajectory(key)
     if r["protocol"] != PROTOCOL_VERSION:
@@ -973,7 +1016,7 @@ def render_row(run_dir: str | Path, row: int, *, output: str | Path | None = Non
 
 
 #: The options of :func:`render_trial` that choose the picture, not the trial.
-_PICTURE = ("width", "height", "fps", "camera", "time", "speed", "shadows")
+_PICTURE = ("width", "height", "fps", "camera", "time", "speed", "shadows", "inset")
 
 
 def _picture_options(options: Mapping[str, Any]) -> dict[str, Any]:
@@ -1080,7 +1123,7 @@ def render_sheet(
         if not method_list:
             raise ConfigError("no method given for the contact sheet")
         shape_list = resolve_names("shape", shapes, list(dataset))
-        emb = get_embodiment(embodiment, overrides)
+        emb = get_embodiment(embodiment or "default", overrides)
         tiles = [(m, s) for m in method_list for s in shape_list]
         cols = columns or math.ceil(math.sqrt(len(tiles) * height / width))
         rows = math.ceil(len(tiles) / cols)
@@ -1106,25 +1149,32 @@ def render_sheet(
 
 
 # --------------------------------------------------------------------------- gallery
-#: What ``renders/`` holds: file name → render options.
+#: The gallery's trials: file name → :func:`render_trial` arguments. GIFs are small (320 × 240,
+#: 12 fps) so that ``renders/`` stays under 5 MB.
 GALLERY: dict[str, dict[str, Any]] = {
-    "push.gif": dict(method="linear", shape="Angle", scenario="push", index=3),
-    "continuous-push.gif": dict(method="linear", shape="Sshape", scenario="continuous-push",
-                                index=1),
-    "moving-target.gif": dict(method="linear", shape="GShape", scenario="moving-target", index=2,
-                              camera="perspective"),
-    "push-perspective.png": dict(method="linear", shape="Angle", scenario="push", index=3,
-                                 camera="perspective", width=640, height=480, time=1.6),
+    "dmp-push.gif": dict(method="dmp", shape="Angle", scenario="push", index=3),
+    "promp-continuous-push.gif": dict(method="promp", shape="Sshape", scenario="continuous-push",
+                                      index=1),
+    "nivf-moving-target.gif": dict(method="nivf", shape="GShape", scenario="moving-target",
+                                   index=2, camera="perspective"),
+    "dmp-push-perspective.png": dict(method="dmp", shape="Angle", scenario="push", index=3,
+                                     camera="perspective", time=1.53),
 }
-#: The gallery's videos: small enough that ``renders/`` stays under 5 MB.
 GALLERY_VIDEO = dict(width=320, height=240, fps=12)
+#: The gallery's contact sheets: file name → :func:`render_sheet` arguments.
+GALLERY_SHEETS: dict[str, dict[str, Any]] = {
+    "sheet-dmp-all-shapes.png": dict(methods="dmp", shapes="all", scenario="none", width=160,
+                                     height=120, columns=6),
+    "sheet-all-methods-Angle-push.png": dict(methods="all", shapes="Angle", scenario="push",
+                                             index=3, width=200, height=150),
+}
 
 
 def make_gallery(folder: str | Path = "renders", progress: bool = True) -> list[Path]:
-    """Write the gallery of ``renders/``: a few GIFs and stills, and a contact sheet.
+    """Write the gallery (:data:`GALLERY`, :data:`GALLERY_SHEETS`) into ``folder``.
 
     Args:
-        folder: where to write.
+        folder: where to write (``renders/`` in the repository).
         progress: print one line per file on stderr.
 
     Returns:
@@ -1134,14 +1184,14 @@ def make_gallery(folder: str | Path = "renders", progress: bool = True) -> list[
     written = []
     for name, spec in GALLERY.items():
         opts = {**(GALLERY_VIDEO if name.endswith(".gif") else {}), **spec}
-        m, s = opts.pop("method"), opts.pop("shape")
-        written.append(render_trial(m, s, output=folder / name, **opts))
+        method, shape = opts.pop("method"), opts.pop("shape")
+        written.append(render_trial(method, shape, output=folder / name, **opts))
         if progress:
             print(f"written {written[-1]}", file=sys.stderr)
-    written.append(render_sheet("linear", "all", "none", output=folder / "sheet-linear.png",
-                                width=160, height=120, columns=6))
-    if progress:
-        print(f"written {written[-1]}", file=sys.stderr)
+    for name, spec in GALLERY_SHEETS.items():
+        written.append(render_sheet(output=folder / name, **spec))
+        if progress:
+            print(f"written {written[-1]}", file=sys.stderr)
     return written
 
 

@@ -31,7 +31,7 @@ from mujoco import rollout
 from armbench.data import load_dataset
 from armbench.methods import make_method
 from armbench.scenarios import draw_params
-from armbench.sim.arm import ArmSimulator
+from armbench.sim.arm import MIN_SUBSTEPS, ArmSimulator
 from armbench.sim.base import setup_trial
 
 
@@ -80,7 +80,7 @@ def main() -> None:
     shape = load_dataset()[args.shape]
     over = {"timestep": args.timestep} if args.timestep else None
     dls, mnk = ArmSimulator(ik="dls", overrides=over), ArmSimulator(ik="mink", overrides=over)
-    nsub = max(1, int(np.ceil(shape.dt / dls.embodiment.timestep - 1e-9)))
+    nsub = max(MIN_SUBSTEPS, int(np.ceil(shape.dt / dls.embodiment.timestep - 1e-9)))
     print(
         f"shape {shape.name}: control period {shape.dt * 1e3:.2f} ms, {nsub} substeps of "
         f"{shape.dt / nsub * 1e3:.2f} ms; {args.steps} control steps; µs per control step"

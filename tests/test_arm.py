@@ -328,3 +328,22 @@ def test_the_simulator_pickles_by_its_arguments():
 
     sim = pickle.loads(pickle.dumps(ArmSimulator("heavy", ik="mink", overrides={"kv": 12})))
     assert sim.config() == {"sim": "arm", "embodiment": "heavy[kv=12,12]", "ik": "mink"}
+
+
+def test_shared_twins_measure_what_a_twin_per_trial_measures(arm, lasa):
+    shape = lasa["Sine"]
+    setups = _setups(shape, "push", [0, 7, 14]) + _setups(shape, "continuous-push", [0, 7])
+    linear = _linear(shape)
+
+    class Declares(Constant):  # a method with finished(): every trial gets its own twin
+        def velocity(self, x, target, t):
+            return linear.velocity(x, target, t)
+
+        def finished(self, x, target, t):
+            return np.zeros(len(x), bool)
+
+    shared = arm.simulate(linear, shape, setups)
+    own = arm.simulate(Declares(0), shape, setups)
+    for a, b in zip(shared, own, strict=True):
+        assert a.trajectory == b.trajectory
+        assert a.events == b.events

@@ -7,6 +7,11 @@ fix (no OpenGL backend, an unwritable path, an unknown camera) must say how.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import imageio.v2 as imageio
 import mujoco
 import numpy as np
@@ -198,3 +203,11 @@ def test_missing_opengl_backend_says_how_to_fix_it(tmp_path, monkeypatch):
     with pytest.raises(RenderError, match="set MUJOCO_GL=egl .*libegl"):
         render_trial(*TRIAL, output=tmp_path / "x.mp4")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_backend_that_cannot_load_says_how_to_fix_it():
+    env = {**os.environ, "MUJOCO_GL": "bogus"}
+    out = subprocess.run([sys.executable, "-c", "import armbench.render"], env=env,
+                         cwd=Path(__file__).resolve().parents[1], capture_output=True, text=True)
+    assert out.returncode != 0
+    assert "ArmbenchError" in out.stderr and "Set MUJOCO_GL=egl" in out.stderr

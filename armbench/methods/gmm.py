@@ -161,7 +161,7 @@ def fit_gmm(
         The mixture, in the data's units.
     """
     data = np.asarray(data, dtype=float)
-    n, dim = data.shape
+    n = data.shape[0]
     if not 1 <= n_components <= n:
         raise ValueError(f"n_components must be between 1 and the {n} points, got {n_components}")
     centre = data.mean(axis=0)
@@ -285,25 +285,56 @@ def training_data(shape, subsample: int) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(e), np.concatenate(v)
 
 
-#: The guaranteed arrival brings the error from ``workspace_radius`` down to this [mm]; half the
-#: benchmark's 1 mm end distance.
+#: The guaranteed final approach ends this close to the target [mm]: half the benchmark's 1 mm
+#: end distance (SPEC §4.3).
 ARRIVAL_DISTANCE = 0.5
 
 
-def workspace_radius(shape) -> float:
-    """How far from the target motions are expected: the farthest demonstration point plus 20 %
-    of the span (a ``start`` displacement is 10 ± 5 % of the span, SPEC §4.2) [mm]."""
-    far = max(float(np.max(np.linalg.norm(d.pos - shape.target, axis=1))) for d in shape.demos)
-    return far + 0.2 * shape.span
+def near_target_rate(shape, radius: float) -> float:
+    """The default near-target convergence rate of SEDS and CLF-DM [1/s].
 
+    Both methods add a guaranteed exponential decay ``‖e(t)‖ ∝ exp(−c t)`` within ``radius`` of
+    the target, because a velocity field learned from demonstrations that slow down as they arrive
+    can approach the target arbitrarily slowly. The rate covers the last ``radius`` down to
+    :data:`ARRIVAL_DISTANCE` within the shortest demonstration's duration ``T_min``, counting the
+    Gaussian fall-off ``exp(−½)`` of the term at ``radius``:
+    ``c = ln(radius / 0.5 mm) / (exp(−½) T_min)``. The approach to ``radius`` follows the
+    demonstrations (about one duration), so the end rule is met well inside the benchmark's limit
+    of three times the reference demonstration's duration (SPEC §4.3).
 
-def arrival_rate(shape) -> float:
-    """The default minimum convergence rate ``c`` [1/s] of SEDS and CLF-DM.
-
-    An error decaying at least as ``exp(−c t)`` gets from :func:`workspace_radius` down to
-    :data:`ARRIVAL_DISTANCE` within twice the shortest demonstration's duration, well inside the
-    benchmark's time limit of three times the reference demonstration's duration (SPEC §4.3):
-    ``c = ln(r_max / 0.5 mm) / (2 min_j T_j)``.
+    Args:
+        shape: the shape.
+        radius: ``r₀`` [mm].
     """
     t_min = min(d.duration for d in shape.demos)
-    return float(np.log(workspace_radius(shape) / ARRIVAL_DISTANCE) / (2.0 * t_min))
+    return float(np.log(max(radius, 2 * ARRIVAL_DISTANCE) / ARRIVAL_DISTANCE) / (np.exp(-0.5) * t_min))
+
+
+def fit_velocity_gmm(
+    e: np.ndarray,
+    v: np.ndarray,
+    n_components: int,
+    rng: np.random.Generator,
+    reg: float,
+    rest_weight: float,
+) -> GMM:
+    """A mixture over ``[e; ė]`` for GMR of the velocity, with the target as a rest point.
+
+    Every demonstration ends at rest at the target, but as one sample among hundreds; without more
+    weight the mixture's linear models carry their approach velocity through the target and the
+    motion overshoots and drifts away (our choice, measured on LASA: it makes GMR follow the
+    demonstrations better than the straight line on most shapes). ``round(rest_weight · N)``
+    copies of ``(e, ė) = (0, 0)`` are added to the ``N`` samples before EM. No stability follows
+    from it.
+
+    Args:
+        e: positions relative to the target (N, 2) [mm].
+        v: velocities (N, 2) [mm/s].
+        n_components: ``K``.
+        rng: the only source of randomness.
+        reg: see :func:`fit_gmm`.
+        rest_weight: rest samples as a fraction of ``N``.
+    """
+    n_rest = round(rest_weight * len(e))
+    data = np.vstack([np.hstack([e, v]), np.zeros((n_rest, 2 * e.shape[1]))])
+    return fit_gmm(data, n_components, rng, reg=reg)

@@ -14,7 +14,7 @@ import numpy as np
 
 from armbench.data import Shape
 from armbench.methods.base import Method, register
-from armbench.methods.gmm import GMM, Regressor, fit_gmm, training_data
+from armbench.methods.gmm import GMM, Regressor, fit_velocity_gmm, training_data
 
 
 @register("gmr")
@@ -27,6 +27,8 @@ class GMR(Method):
             variance.
         seed: seeds the k-means++ initialization of EM (the only randomness).
         subsample: learn from every this many samples of each demonstration.
+        rest_weight: extra rest samples ``(e, ė) = (0, 0)`` at the target, as a fraction of the
+            data (see :func:`armbench.methods.gmm.fit_velocity_gmm`); 0 is textbook GMR.
 
     Attributes:
         priors: ``π``, shape (K,).
@@ -37,7 +39,12 @@ class GMR(Method):
     state_keys = ("priors", "means", "covs")
 
     def __init__(
-        self, n_components: int = 7, reg: float = 1e-3, seed: int = 0, subsample: int = 5
+        self,
+        n_components: int = 7,
+        reg: float = 1e-3,
+        seed: int = 0,
+        subsample: int = 5,
+        rest_weight: float = 0.03,
     ) -> None:
         if n_components < 1:
             raise ValueError(f"n_components must be at least 1, got {n_components}")
@@ -47,13 +54,16 @@ class GMR(Method):
         self.reg = float(reg)
         self.seed = int(seed)
         self.subsample = int(subsample)
+        if not rest_weight >= 0:
+            raise ValueError(f"rest_weight must be non-negative, got {rest_weight}")
+        self.rest_weight = float(rest_weight)
         self.priors = self.means = self.covs = None
         self._regressor: Regressor | None = None
 
     def fit(self, shape: Shape) -> GMR:
         e, v = training_data(shape, self.subsample)
         rng = np.random.default_rng(self.seed)
-        gmm = fit_gmm(np.hstack([e, v]), self.n_components, rng, reg=self.reg)
+        gmm = fit_velocity_gmm(e, v, self.n_components, rng, self.reg, self.rest_weight)
         self.priors, self.means, self.covs = gmm.priors, gmm.means, gmm.covs
         self._regressor = None
         return self

@@ -3,22 +3,26 @@
 Notation (the paper's): ``e = x − target`` the position relative to the target [mm], ``ė`` its
 velocity [mm/s], ``K`` Gaussian components with priors ``π_k``, means ``μ_k`` and covariances
 ``Σ_k`` over ``e``, and per component a matrix ``A_k`` [1/s]. The model is GMR with the output
-means tied to the input means (``b_k = 0``)::
+means tied to the input means (``b_k = 0``), plus a fixed attraction near the target (ours)::
 
-    ė = f(e) = Σ_k h_k(e) A_k e,      h_k(e) = π_k N(e; μ_k, Σ_k) / Σ_j π_j N(e; μ_j, Σ_j).
+    ė = f(e) = Σ_k h_k(e) A_k e − c₀ exp(−‖e‖² / 2r₀²) e,
+    h_k(e) = π_k N(e; μ_k, Σ_k) / Σ_j π_j N(e; μ_j, Σ_j).
 
 Stability (the paper's Theorem 1): if ``A_k + A_kᵀ ≺ 0`` for every ``k`` the target is globally
 asymptotically stable, with Lyapunov function ``eᵀe``. Here the constraint holds by construction:
 
     A_k = −(L_k L_kᵀ + ε I) + S_k,    L_k lower triangular,  S_k = s_k [[0, 1], [−1, 0]] skew,
 
-so ``eᵀ f(e) ≤ −ε ‖e‖²`` everywhere and ``‖e(t)‖ ≤ ‖e(0)‖ exp(−ε t)``: ``ε`` is a guaranteed
-convergence rate [1/s]. By default it is :func:`armbench.methods.gmm.arrival_rate`, which brings
-any start of the workspace within 0.5 mm of the target in twice the shortest demonstration's
-duration, so the benchmark's end rule (within 1 mm, slower than 1 mm/s) is met in time even where
-the demonstrations slow down exponentially near the target (``f(0) = 0`` exactly).
+so ``eᵀf(e) ≤ −(ε + c₀ exp(−‖e‖²/2r₀²)) ‖e‖²``: the distance to the target decays at least at
+the rate ``ε`` everywhere (``min_rate``, kept small so that it hardly restricts the shapes) and at
+least at ``ε + exp(−½) c₀`` within ``r₀`` of the target. The near-target term exists because the
+demonstrations slow down as they arrive and a field fitted to them may approach the target
+arbitrarily slowly; with the default ``c₀`` (:func:`armbench.methods.gmm.near_target_rate`) the last
+``r₀`` takes at most the shortest demonstration's duration, so the benchmark's end rule (within
+1 mm, slower than 1 mm/s; ``f(0) = 0`` exactly) is met in time. The term is part of the model
+while it is fitted, so the ``A_k`` compensate for it.
 
-Learning (the paper's MSE variant, with an unconstrained parameterization instead of its
+Learning (the paper's MSE variant, with an unconstrained parameterization in place of its
 constrained SQP): EM on ``[e; ė]`` initializes ``π, μ, Σ``; the ``A_k`` start from the least-squares
 fit of the velocities given those ``h_k``, projected onto the constraint; then L-BFGS-B minimizes the
 relative mean squared velocity error ``Σ‖f(e_n) − ė_n‖² / Σ‖ė_n‖²`` over the priors (softmax
@@ -33,7 +37,7 @@ from scipy.optimize import minimize
 
 from armbench.data import Shape
 from armbench.methods.base import Method, register
-from armbench.methods.gmm import Regressor, arrival_rate, fit_gmm, training_data
+from armbench.methods.gmm import Regressor, fit_gmm, near_target_rate, training_data
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
 _SKEW = np.array([[0.0, 1.0], [-1.0, 0.0]])
@@ -50,8 +54,10 @@ class SEDS(Method):
             diagonal at most ``1/√reg`` in scaled units).
         seed: seeds the k-means++ initialization of EM (the only randomness).
         subsample: learn from every this many samples of each demonstration.
-        min_rate: ``ε``, the guaranteed convergence rate [1/s]; ``None`` sets it from the shape
-            (see the module docstring).
+        min_rate: ``ε``, the convergence rate guaranteed everywhere [1/s].
+        target_rate: ``c₀``, the extra attraction near the target [1/s]; ``None`` sets it from the
+            shape (see the module docstring).
+        target_radius: ``r₀``, the reach of that attraction [mm]; ``None`` is 10 % of the span.
         max_iter: at most this many L-BFGS-B iterations.
 
     Attributes:
@@ -59,46 +65,57 @@ class SEDS(Method):
         means: ``μ``, shape (K, 2) [mm].
         covs: ``Σ``, shape (K, 2, 2) [mm²].
         A: ``A_k``, shape (K, 2, 2) [1/s], each with ``A_k + A_kᵀ ≼ −2ε I``.
-        min_rate_: the ``ε`` in use [1/s].
+        target_rate_: the ``c₀`` in use [1/s].
+        target_radius_: the ``r₀`` in use [mm].
     """
 
-    state_keys = ("priors", "means", "covs", "A", "min_rate_")
+    state_keys = ("priors", "means", "covs", "A", "target_rate_", "target_radius_")
 
     def __init__(
         self,
         n_components: int = 6,
         reg: float = 1e-3,
         seed: int = 0,
-        subsample: int = 5,
-        min_rate: float | None = None,
-        max_iter: int = 500,
+        subsample: int = 10,
+        min_rate: float = 0.1,
+        target_rate: float | None = None,
+        target_radius: float | None = None,
+        max_iter: int = 300,
     ) -> None:
         if n_components < 1:
             raise ValueError(f"n_components must be at least 1, got {n_components}")
         if not reg > 0:
             raise ValueError(f"reg must be positive, got {reg}")
-        if min_rate is not None and not min_rate > 0:
-            raise ValueError(f"min_rate must be positive (or None for automatic), got {min_rate}")
+        if not min_rate > 0:
+            raise ValueError(f"min_rate must be positive, got {min_rate}")
+        for name, value in (("target_rate", target_rate), ("target_radius", target_radius)):
+            if value is not None and not value > 0:
+                raise ValueError(f"{name} must be positive (or None for automatic), got {value}")
         self.n_components = int(n_components)
         self.reg = float(reg)
         self.seed = int(seed)
         self.subsample = int(subsample)
-        self.min_rate = None if min_rate is None else float(min_rate)
+        self.min_rate = float(min_rate)
+        self.target_rate = None if target_rate is None else float(target_rate)
+        self.target_radius = None if target_radius is None else float(target_radius)
         self.max_iter = int(max_iter)
         self.priors = self.means = self.covs = self.A = None
-        self.min_rate_ = float("nan")
+        self.target_rate_ = self.target_radius_ = float("nan")
         self._field: Regressor | None = None
 
     # ------------------------------------------------------------------ learning
     def fit(self, shape: Shape) -> SEDS:
         e, v = training_data(shape, self.subsample)
-        eps = self.min_rate if self.min_rate is not None else arrival_rate(shape)
+        eps = self.min_rate
+        r0 = self.target_radius if self.target_radius is not None else 0.1 * shape.span
+        c0 = self.target_rate if self.target_rate is not None else near_target_rate(shape, r0)
+        pull = _pull(e, c0, r0)  # (N, 2), the fixed part of the field
         scale = float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
-        e, v = e / scale, v / scale  # scaled: A_k keeps its units [1/s]
+        e, v, pull = e / scale, v / scale, pull / scale  # scaled: A_k keeps its units [1/s]
         rng = np.random.default_rng(self.seed)
         gmm = fit_gmm(np.hstack([e, v]), self.n_components, rng, reg=self.reg)
-        theta0 = _initial_theta(gmm.priors, gmm.means[:, :2], gmm.covs[:, :2, :2], e, v, eps)
         k = gmm.n_components
+        theta0 = _initial_theta(gmm.priors, gmm.means[:, :2], gmm.covs[:, :2, :2], e, v - pull, eps)
         r_max = 0.5 * np.log(1.0 / self.reg)
         bounds = (
             [(-20.0, 20.0)] * k  # prior logits
@@ -109,20 +126,19 @@ class SEDS(Method):
         res = minimize(
             _loss,
             theta0,
-            args=(e, v, k, eps),
+            args=(e, v, k, eps, pull),
             jac=True,
             method="L-BFGS-B",
             bounds=bounds,
             options={"maxiter": self.max_iter},
         )
-        theta = res.x if np.isfinite(res.fun) else theta0
+        theta = res.x if np.all(np.isfinite(res.x)) and np.isfinite(res.fun) else theta0
         w, mu, R, L, s = _unpack(theta, k)
-        prec = R @ np.swapaxes(R, 1, 2)
-        self.priors = np.exp(w - w.max()) / np.exp(w - w.max()).sum()
+        self.priors = np.exp(w - w.max()) / np.sum(np.exp(w - w.max()))
         self.means = mu * scale
-        self.covs = np.linalg.inv(prec) * scale**2
-        self.A = _make_A(L, s, eps)
-        self.min_rate_ = float(eps)
+        self.covs = np.linalg.inv(R @ np.swapaxes(R, 1, 2)) * scale**2
+        self.A = _stable_matrices(L, s, eps)
+        self.target_rate_, self.target_radius_ = float(c0), float(r0)
         self._field = None
         return self
 
@@ -136,11 +152,17 @@ class SEDS(Method):
         return self._field
 
     def velocity(self, x: np.ndarray, target: np.ndarray, t: float) -> np.ndarray:
-        return self._f()(np.asarray(x, dtype=float) - target)
+        e = np.asarray(x, dtype=float) - target
+        return self._f()(e) + _pull(e, self.target_rate_, self.target_radius_)
+
+
+def _pull(e: np.ndarray, rate: float, radius: float) -> np.ndarray:
+    """The near-target attraction ``−c₀ exp(−‖e‖²/2r₀²) e``, shape (N, 2) [mm/s]."""
+    return -rate * np.exp(-0.5 * np.sum(e * e, axis=1) / radius**2)[:, None] * e
 
 
 # --------------------------------------------------------------------------- parameterization
-def _make_A(L: np.ndarray, s: np.ndarray, eps: float) -> np.ndarray:
+def _stable_matrices(L: np.ndarray, s: np.ndarray, eps: float) -> np.ndarray:
     """``A_k = −(L_k L_kᵀ + ε I) + s_k [[0, 1], [−1, 0]]``, shape (K, 2, 2)."""
     return -(L @ np.swapaxes(L, 1, 2) + eps * np.eye(2)) + s[:, None, None] * _SKEW
 
@@ -191,9 +213,7 @@ def _maha(e: np.ndarray, means: np.ndarray, covs: np.ndarray) -> np.ndarray:
     return np.einsum("nki,kij,nkj->nk", d, inv, d) + np.log(np.linalg.det(covs))[None]
 
 
-def _loss(
-    theta: np.ndarray, e: np.ndarray, v: np.ndarray, k: int, eps: float, pull: np.ndarray
-):
+def _loss(theta: np.ndarray, e: np.ndarray, v: np.ndarray, k: int, eps: float, pull: np.ndarray):
     """Relative MSE of the velocities and its gradient with respect to θ.
 
     ``pull`` (N, 2) is the fixed part of the field at the samples (the near-target attraction).
@@ -207,14 +227,15 @@ def _loss(
     a -= a.max(axis=1, keepdims=True)
     h = np.exp(a)
     h /= h.sum(axis=1, keepdims=True)  # (N, K)
-    A = _make_A(L, s, eps)
-    Ae = (e @ A.reshape(2 * k, 2).T).reshape(-1, k, 2)  # (N, K, 2): A_k e_n
+    A = _stable_matrices(L, s, eps)
+    Ae = np.sum(A[None] * e[:, None, None, :], axis=-1)  # (N, K, 2): A_k e_n
     f = np.sum(h[:, :, None] * Ae, axis=1) + pull
     res = f - v
     norm = float(np.sum(v * v))
     loss = float(np.sum(res * res)) / norm
     g = 2.0 * res / norm  # dJ/df, (N, 2)
-    G = ((h[:, :, None] * g[:, None, :]).reshape(-1, 2 * k).T @ e).reshape(k, 2, 2)  # dJ/dA_k
+    hg = h[:, :, None] * g[:, None, :]  # (N, K, 2)
+    G = np.sum(hg[..., None] * e[:, None, None, :], axis=0)  # (K, 2, 2): dJ/dA_k
     c = np.sum(g[:, None, :] * Ae, axis=-1)
     q = h * (c - np.sum(h * c, axis=1, keepdims=True))  # dJ/da, (N, K)
     grad_w = q.sum(axis=0)

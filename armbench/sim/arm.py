@@ -5,7 +5,7 @@ pen tip of every arm (position and velocity sensors, mapped to LASA mm by
 :mod:`armbench.sim.workspace`), asks the method for velocities, and :meth:`ArmSimulator._advance`
 turns them into joint velocities by differential IK (:mod:`armbench.sim.ik`), sends those to the
 velocity servos, applies the perturbation forces, moves the target mocap body, and steps the
-physics ``ceil(Δt / timestep)`` equal substeps.
+physics ``max(2, ceil(Δt / timestep))`` equal substeps.
 
 The batch of K arms is a persistent :class:`mujoco.batch.Batch` (one ``MjData`` per arm, stepped
 in C on one thread: processes give parallelism). Each call steps only the arms still moving and
@@ -28,10 +28,11 @@ Perturbations (SPEC §4.2, arm column):
 - ``moving-target``: the ``target`` mocap body moves by ``Δt · b·u`` every control period of the
   interval, on the same path as the target the loop gives the method.
 
-Events (``Outcome.events``): each ``push`` and ``continuous-push`` trial runs beside an unpushed
-twin (same start and method) in the same lockstep batch; ``realized_displacement`` is the peak
-distance between the two pen-tip paths sampled at the same times [LASA mm] and ``push_force`` the
-force's magnitude [N]. ``moving-target`` trials record ``target_mocap_error``, the largest
+Events (``Outcome.events``): each ``push`` and ``continuous-push`` trial runs beside its unpushed
+twin (the same trial without the force) in the same lockstep batch — pushed trials with the same
+start share it; ``realized_displacement`` is the peak distance between the pushed and the
+unpushed pen-tip paths sampled at the same times [LASA mm], ``push_force`` the force's magnitude
+[N]. ``moving-target`` trials record ``target_mocap_error``, the largest
 distance between the mocap body and the target the method was given [LASA mm] (zero up to
 rounding).
 """
@@ -50,7 +51,7 @@ from mujoco.batch import Batch
 
 from armbench.data import Shape
 from armbench.errors import ConfigError
-from armbench.sim.base import Outcome, Simulator, TrialSetup
+from armbench.sim.base import END_DISTANCE, END_SPEED, Outcome, Simulator, TrialSetup
 from armbench.sim.embodiment import load_embodiment
 from armbench.sim.ik import IKSolver, make_ik, site_jacobian
 from armbench.sim.workspace import (
@@ -61,7 +62,11 @@ from armbench.sim.workspace import (
     velocity_to_lasa,
 )
 
-__all__ = ["ArmSimulator", "servo_damping"]
+__all__ = ["MIN_SUBSTEPS", "ArmSimulator", "servo_damping"]
+
+#: Physics substeps per control period, at least ("physics steps several times per control
+#: period", SPEC §5); more when the period exceeds the embodiment's largest time step.
+MIN_SUBSTEPS = 2
 
 _PUSHED = ("push", "continuous-push")
 _VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
@@ -133,7 +138,8 @@ class ArmSimulator(Simulator):
             get_embodiment`).
 
     Attributes:
-        model: the compiled scene (its time step is set per shape: ``dt / ceil(dt / timestep)``).
+        model: the compiled scene (its time step is set per shape: ``dt / n`` with
+            ``n = max(MIN_SUBSTEPS, ceil(dt / timestep))`` substeps).
         embodiment: the validated numbers (:class:`~armbench.sim.embodiment.Embodiment`).
         ik: the differential-IK solver.
         geometry: the arm's planar kinematics (closed-form IK for placing the arm).
@@ -176,29 +182,39 @@ class ArmSimulator(Simulator):
 
     # ---------------------------------------------------------------- twins
     def simulate(self, method: Any, shape: Shape, setups: Sequence[TrialSetup]) -> list[Outcome]:
-        """Run the trials, each pushed one beside its unpushed twin (see the module docstring)."""
+        """Run the trials, each pushed one beside its unpushed twin (see the module docstring).
+
+        Pushed trials with the same start and target share one twin (it is the same motion) unless
+        the method can declare itself finished; each trial's twin is that motion cut where the
+        twin alone would have ended (SPEC §4.3 with the trial's own settle time and time limit).
+        """
         setups = list(setups)
         if self._nested:  # the base loop re-running trials one by one
             return super().simulate(method, shape, setups)
-        pushed = [i for i, s in enumerate(setups) if s.params.scenario in _PUSHED]
-        twins = [_unpushed(setups[i]) for i in pushed]
+        shared = not callable(getattr(method, "finished", None))
+        groups: dict[Any, list[int]] = {}
+        for i, s in enumerate(setups):
+            if s.params.scenario in _PUSHED:
+                key = (*s.start, *s.target) if shared else i
+                groups.setdefault(key, []).append(i)
+        twins = [_unpushed([setups[i] for i in members]) for members in groups.values()]
         self._nested = True
         try:
             outcomes = super().simulate(method, shape, setups + twins)
         finally:
             self._nested = False
-        results, twin_outcomes = outcomes[: len(setups)], outcomes[len(setups) :]
-        for i, twin in zip(pushed, twin_outcomes, strict=True):
-            o = results[i]
-            if o.status != "failed":
-                ok = twin.status != "failed"
-                o.events["realized_displacement"] = _peak_distance(o, twin) if ok else math.nan
+        results = outcomes[: len(setups)]
+        for members, twin in zip(groups.values(), outcomes[len(setups) :], strict=True):
+            for i in members:
+                if results[i].status != "failed":
+                    d = _peak_distance(results[i], _cut(twin, setups[i], shape.dt))
+                    results[i].events["realized_displacement"] = d
         return results
 
     # ---------------------------------------------------------------- hooks
     def _begin(self, shape: Shape, setups: Sequence[TrialSetup]) -> _State:
         m, K = self.model, len(setups)
-        nsub = max(1, math.ceil(shape.dt / self.embodiment.timestep - 1e-9))
+        nsub = max(MIN_SUBSTEPS, math.ceil(shape.dt / self.embodiment.timestep - 1e-9))
         m.opt.timestep = shape.dt / nsub
         batch = Batch(m, nsim=K, nthread=1, persistent=True)
         batch.reset(stage=_NONE)
@@ -313,6 +329,15 @@ class ArmSimulator(Simulator):
         state.xfrc[sel, self._forearm] = w
         state.xfrc_dirty = bool(on.any())
 
+    def _target_velocity(self, state: _State, setups: Sequence[TrialSetup], t: float) -> np.ndarray:
+        """The target mocap's velocity in the period from ``t`` [mm/s], (K, 2).
+
+        The base loop's rule (``b·u`` while ``t_p ≤ t < t_p + τ_d``), vectorized: the loop moves
+        the target it gives the method with the same schedule as the mocap body.
+        """
+        on = (state.target_from <= t) & (t < state.target_to)
+        return state.target_vel * on[:, None]
+
     def _finish(self, state: _State, k: int, setup: TrialSetup) -> dict[str, Any]:
         scenario = setup.params.scenario
         if scenario in _PUSHED:
@@ -323,19 +348,49 @@ class ArmSimulator(Simulator):
         return {}
 
 
-def _unpushed(setup: TrialSetup) -> TrialSetup:
-    """The same trial without its push: same start, target, time limit and settle time."""
-    return dataclasses.replace(setup, params=dataclasses.replace(setup.params, scenario="none"))
+def _unpushed(setups: Sequence[TrialSetup]) -> TrialSetup:
+    """The trials without their pushes: one motion, run until the last of them may end."""
+    s = setups[0]
+    return dataclasses.replace(
+        s,
+        params=dataclasses.replace(s.params, scenario="none"),
+        time_limit=max(x.time_limit for x in setups),
+        settle_after=max(x.settle_after for x in setups),
+    )
 
 
-def _peak_distance(pushed: Outcome, twin: Outcome) -> float:
-    """Largest distance between two paths sampled at the same times [mm].
+def _cut(twin: Outcome, setup: TrialSetup, dt: float) -> np.ndarray | None:
+    """The twin's path where the twin of ``setup`` alone would have ended, (n, 2) [mm].
+
+    The end rule of :mod:`armbench.sim.base` replayed on the recorded samples: the first sample
+    from ``settle_after`` on within :data:`END_DISTANCE` of the target and slower than
+    :data:`END_SPEED`, or the first at the time limit. None if the twin failed before that.
+    """
+    traj = twin.trajectory
+    if traj is None:
+        return None
+    t = np.arange(len(traj)) * dt
+    arrived = (np.linalg.norm(traj.pos - twin.target_path, axis=1) < END_DISTANCE) & (
+        np.linalg.norm(traj.vel, axis=1) < END_SPEED
+    )
+    ended = ((t + 1e-12 >= setup.settle_after) & arrived) | (t + 1e-12 >= setup.time_limit)
+    hits = np.flatnonzero(ended)
+    if hits.size == 0:  # the shared twin stopped early: it failed
+        return None if twin.status == "failed" else traj.pos
+    n = hits[0] + 1
+    if twin.status == "failed" and n >= len(traj):
+        return None
+    return traj.pos[:n]
+
+
+def _peak_distance(pushed: Outcome, twin: np.ndarray | None) -> float:
+    """Largest distance between a pushed path and its twin's, sampled at the same times [mm].
 
     The shorter path is held at its last point (a motion that has ended is at rest).
     """
-    if pushed.trajectory is None or twin.trajectory is None:
+    if pushed.trajectory is None or twin is None:
         return math.nan
-    a, b = pushed.trajectory.pos, twin.trajectory.pos
+    a, b = pushed.trajectory.pos, twin
     n = max(len(a), len(b))
     a = np.concatenate([a, np.repeat(a[-1:], n - len(a), axis=0)])
     b = np.concatenate([b, np.repeat(b[-1:], n - len(b), axis=0)])

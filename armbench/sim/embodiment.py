@@ -92,7 +92,7 @@ class Embodiment:
     kv: Pair = (10.0, 5.0)
     force_limit: Pair = (20.0, 10.0)
     velocity_limit: Pair = (3.0, 3.0)
-    timestep: float = 0.002
+    timestep: float = 0.004
 
     def as_dict(self) -> dict[str, Any]:
         """The parameters, JSON-ready."""

@@ -1,0 +1,317 @@
+"""CLF-DM, control-Lyapunov-function-based dynamic movements (Khansari-Zadeh & Billard, RAS 62(6), 2014).
+
+Notation (the paper's): ``e = x − target`` [mm], ``ė`` [mm/s], ``f̂(e)`` the learned regression of
+``ė`` on ``e`` (here GMR), ``V(e)`` the control Lyapunov function, ``L`` asymmetric terms.
+
+Energy, a weighted sum of asymmetric quadratic functions (WSAQF)::
+
+    V(e) = eᵀP₀e + Σ_l β_l(e) (eᵀP_l (e − μ_l))²,   β_l(e) = 1 if eᵀP_l(e − μ_l) ≥ 0 else 0,
+
+with ``P_l = L_l L_lᵀ`` (Cholesky parameterization, ``P₀ = L₀L₀ᵀ + δI ≻ 0``). ``V`` is zero only at
+the target, radially unbounded, and ``eᵀ∇V(e) > 0`` for ``e ≠ 0``. It is learned by minimizing the
+paper's smooth penalty on the normalized derivative ``ψ_n = ∇V(e_n)ᵀė_n / (‖∇V(e_n)‖ ‖ė_n‖)``
+along the demonstrations, ``J = mean_n [(1 + w̄)/2 sign(ψ_n) ψ_n² + (1 − w̄)/2 ψ_n²]`` (``w̄ = 10⁻⁴``,
+so violations ``ψ > 0`` cost ``ψ²`` and compliance earns a little), with L-BFGS-B and the analytic
+gradient; then ``V`` is scaled so that its mean over the demonstrations' starts is 1.
+
+Runtime correction (the paper's eq. 19, in closed form): with ``u = f̂(e)`` and
+``ρ(e) = ρ₀ (1 − exp(−κ₀ ‖e‖²))``, if ``∇V(e)ᵀu > −ρ(e)`` then
+``u ← u − ((∇V(e)ᵀu + ρ(e)) / ‖∇V(e)‖²) ∇V(e)``. So ``V̇ ≤ −ρ(e) < 0`` away from the target: the
+target is globally asymptotically stable.
+
+Our choices, for the benchmark's end rule (within 1 mm, slower than 1 mm/s, SPEC §4.3):
+
+- GMR's velocity at the target, ``f̂₀ = GMR(0)``, is generally not zero, and after the correction
+  its part along the level set of ``V`` would keep circling the target. It is removed near the
+  target: ``f̂(e) = GMR(e) − f̂₀ exp(−‖e‖²/2r₀²)``, so ``f̂(0) = 0``.
+- ``ρ₀, κ₀`` default to a guaranteed rate near the target: ``κ₀ = 1/r₀²`` and
+  ``ρ₀ = 2 c λ̄ / κ₀``, where ``λ̄`` is the largest ``V(e)/‖e‖²`` as ``e → 0`` and ``c`` is
+  :func:`armbench.methods.gmm.near_target_rate`. Near the target ``ρ(e) ≈ ρ₀κ₀‖e‖² ≥ 2cV(e)``, so
+  ``V`` decays at least as ``exp(−2ct)`` there even where the demonstrations' field is slow, and
+  far away ``ρ`` is small (``ρ₀``, about ``2c V`` at ``r₀``) and rarely changes the motion.
+- GMR is fitted as in :mod:`armbench.methods.gmr` (with the target as a rest point).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import minimize
+
+from armbench.data import Shape
+from armbench.methods.base import Method, register
+from armbench.methods.gmm import (
+    GMM,
+    Regressor,
+    fit_velocity_gmm,
+    kmeans_pp,
+    near_target_rate,
+    training_data,
+)
+
+#: ``w̄``, the paper's small reward for compliant samples in the energy's cost.
+W_BAR = 1e-4
+#: ``δ``: ``P₀ = L₀L₀ᵀ + δI`` during learning, with positions scaled by their RMS distance to the
+#: target and the Cholesky entries bounded by 1: keeps ``P₀`` well conditioned (≤ 21).
+P0_FLOOR = 0.1
+#: The centres ``μ_l`` stay within this many RMS distances of the target.
+MU_BOUND = 3.0
+
+
+@register("clfdm")
+class CLFDM(Method):
+    """GMR corrected online by a learned control Lyapunov function (WSAQF).
+
+    Args:
+        n_components: ``K``, GMR's number of Gaussians.
+        n_asym: ``L``, the number of asymmetric terms of the energy.
+        reg: EM's covariance regularization (in units of each dimension's data variance).
+        seed: seeds EM's k-means++ initialization and the energy's initial centres.
+        subsample: learn from every this many samples of each demonstration.
+        rest_weight: GMR's extra rest samples at the target, as a fraction of the data (see
+            :func:`armbench.methods.gmm.fit_velocity_gmm`).
+        rho0: ``ρ₀`` [1/s, in units of the normalized energy]; ``None`` derives it (module
+            docstring).
+        kappa0: ``κ₀`` [1/mm²]; ``None`` is ``1/r₀²``.
+        target_rate: ``c``, the guaranteed convergence rate near the target [1/s], used by the
+            default ``ρ₀``; ``None`` sets it from the shape.
+        target_radius: ``r₀`` [mm]; ``None`` is 10 % of the span.
+        max_iter: at most this many L-BFGS-B iterations for the energy.
+
+    Attributes:
+        priors, means, covs: GMR's mixture over ``[e [mm]; ė [mm/s]]``, (K,), (K, 4), (K, 4, 4).
+        bias: ``f̂₀``, GMR's velocity at the target, shape (2,) [mm/s].
+        P0: ``P₀``, shape (2, 2) [1/mm²].
+        P: ``P_l``, shape (L, 2, 2) [1/mm²].
+        mu: ``μ_l``, shape (L, 2) [mm].
+        rho0_, kappa0_, target_radius_: the ``ρ₀`` [1/s], ``κ₀`` [1/mm²] and ``r₀`` [mm] in use.
+    """
+
+    state_keys = (
+        "priors",
+        "means",
+        "covs",
+        "bias",
+        "P0",
+        "P",
+        "mu",
+        "rho0_",
+        "kappa0_",
+        "target_radius_",
+    )
+
+    def __init__(
+        self,
+        n_components: int = 7,
+        n_asym: int = 3,
+        reg: float = 1e-3,
+        seed: int = 0,
+        subsample: int = 5,
+        rest_weight: float = 0.03,
+        rho0: float | None = None,
+        kappa0: float | None = None,
+        target_rate: float | None = None,
+        target_radius: float | None = None,
+        max_iter: int = 500,
+    ) -> None:
+        if n_components < 1:
+            raise ValueError(f"n_components must be at least 1, got {n_components}")
+        if n_asym < 0:
+            raise ValueError(f"n_asym must be non-negative, got {n_asym}")
+        if not reg >= 0:
+            raise ValueError(f"reg must be non-negative, got {reg}")
+        if not rest_weight >= 0:
+            raise ValueError(f"rest_weight must be non-negative, got {rest_weight}")
+        for name, value in (
+            ("rho0", rho0),
+            ("kappa0", kappa0),
+            ("target_rate", target_rate),
+            ("target_radius", target_radius),
+        ):
+            if value is not None and not value > 0:
+                raise ValueError(f"{name} must be positive (or None for automatic), got {value}")
+        self.n_components = int(n_components)
+        self.n_asym = int(n_asym)
+        self.reg = float(reg)
+        self.seed = int(seed)
+        self.subsample = int(subsample)
+        self.rest_weight = float(rest_weight)
+        self.rho0 = None if rho0 is None else float(rho0)
+        self.kappa0 = None if kappa0 is None else float(kappa0)
+        self.target_rate = None if target_rate is None else float(target_rate)
+        self.target_radius = None if target_radius is None else float(target_radius)
+        self.max_iter = int(max_iter)
+        self.priors = self.means = self.covs = self.bias = None
+        self.P0 = self.P = self.mu = None
+        self.rho0_ = self.kappa0_ = self.target_radius_ = float("nan")
+        self._regressor: Regressor | None = None
+
+    # ------------------------------------------------------------------ learning
+    def fit(self, shape: Shape) -> CLFDM:
+        e, v = training_data(shape, self.subsample)
+        rng = np.random.default_rng(self.seed)
+        gmm = fit_velocity_gmm(e, v, self.n_components, rng, self.reg, self.rest_weight)
+        self.priors, self.means, self.covs = gmm.priors, gmm.means, gmm.covs
+        self._regressor = None
+        self.bias = self._gmr()(np.zeros((1, 2)))[0]
+        self.P0, self.P, self.mu = learn_energy(e, v, self.n_asym, rng, self.max_iter)
+        starts = np.array([d.start - shape.target for d in shape.demos])
+        norm = float(np.mean(energy(starts, self.P0, self.P, self.mu)))
+        self.P0, self.P = self.P0 / norm, self.P / np.sqrt(norm)
+        r0 = self.target_radius if self.target_radius is not None else 0.1 * shape.span
+        c = self.target_rate if self.target_rate is not None else near_target_rate(shape, r0)
+        kappa0 = self.kappa0 if self.kappa0 is not None else 1.0 / r0**2
+        if self.rho0 is not None:
+            rho0 = self.rho0
+        else:
+            ang = np.linspace(0.0, 2.0 * np.pi, 720, endpoint=False)
+            ring = 1e-3 * r0 * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+            lam = float(np.min(energy(ring, self.P0, self.P, self.mu)) / (1e-3 * r0) ** 2)
+            rho0 = 2.0 * c * lam / kappa0
+        self.rho0_, self.kappa0_, self.target_radius_ = float(rho0), float(kappa0), float(r0)
+        return self
+
+    # ------------------------------------------------------------------ reproduction
+    def _gmr(self) -> Regressor:
+        if self._regressor is None:
+            if self.priors is None:
+                raise RuntimeError("clfdm is not fitted: call fit(shape) first")
+            gmm = GMM(np.asarray(self.priors), np.asarray(self.means), np.asarray(self.covs))
+            self._regressor = Regressor.from_gmm(gmm, n_in=2)
+        return self._regressor
+
+    def velocity(self, x: np.ndarray, target: np.ndarray, t: float) -> np.ndarray:
+        e = np.asarray(x, dtype=float) - target
+        r2 = np.sum(e * e, axis=1)  # (N,)
+        u = self._gmr()(e) - np.exp(-0.5 * r2 / self.target_radius_**2)[:, None] * self.bias
+        g = energy_gradient(e, self.P0, self.P, self.mu)  # (N, 2)
+        rho = self.rho0_ * (1.0 - np.exp(-self.kappa0_ * r2))
+        excess = np.sum(g * u, axis=1) + rho  # V̇ + ρ before the correction
+        g2 = np.sum(g * g, axis=1)
+        fix = (excess > 0) & (g2 > 0)
+        step = np.where(fix, excess / np.where(g2 > 0, g2, 1.0), 0.0)
+        return u - step[:, None] * g
+
+
+# --------------------------------------------------------------------------- the energy
+def energy(e: np.ndarray, P0: np.ndarray, P: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """``V(e)``, the WSAQF, for points e (N, 2); returns (N,)."""
+    quad = np.sum(e * np.sum(P0[None] * e[:, None, :], axis=-1), axis=1)
+    s = _asym(e, P, mu)  # (N, L)
+    return quad + np.sum(np.maximum(s, 0.0) ** 2, axis=1)
+
+
+def energy_gradient(e: np.ndarray, P0: np.ndarray, P: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """``∇V(e)`` for points e (N, 2); returns (N, 2).
+
+    ``∇V = 2P₀e + Σ_l 2 max(s_l, 0) P_l (2e − μ_l)`` with ``s_l = eᵀP_l(e − μ_l)``.
+    """
+    s = _asym(e, P, mu)  # (N, L)
+    w = 2.0 * e[:, None, :] - mu[None]  # (N, L, 2)
+    Pw = np.sum(P[None] * w[:, :, None, :], axis=-1)  # (N, L, 2)
+    g = 2.0 * np.sum(P0[None] * e[:, None, :], axis=-1)
+    return g + 2.0 * np.sum(np.maximum(s, 0.0)[:, :, None] * Pw, axis=1)
+
+
+def _asym(e: np.ndarray, P: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """``s_l = eᵀP_l(e − μ_l)``, shape (N, L)."""
+    d = e[:, None, :] - mu[None]  # (N, L, 2)
+    Pd = np.sum(P[None] * d[:, :, None, :], axis=-1)  # (N, L, 2)
+    return np.sum(e[:, None, :] * Pd, axis=-1)
+
+
+def learn_energy(
+    e: np.ndarray, v: np.ndarray, n_asym: int, rng: np.random.Generator, max_iter: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fit the WSAQF to demonstrations by the paper's penalty (see the module docstring).
+
+    Args:
+        e: positions relative to the target (N, 2) [mm].
+        v: velocities (N, 2) [mm/s].
+        n_asym: ``L``.
+        rng: draws the initial centres ``μ_l`` (k-means++ over the positions).
+        max_iter: at most this many L-BFGS-B iterations.
+
+    Returns:
+        ``P₀`` (2, 2), ``P_l`` (L, 2, 2) [1/mm²] and ``μ_l`` (L, 2) [mm] (unnormalized scale).
+    """
+    speed = np.linalg.norm(v, axis=1)
+    dist = np.linalg.norm(e, axis=1)
+    scale = float(np.sqrt(np.mean(dist**2)))
+    keep = (speed > 1e-3 * speed.max()) & (dist > 1e-3 * scale)
+    es, vhat = e[keep] / scale, v[keep] / speed[keep, None]
+    mu0 = kmeans_pp(es, n_asym, rng) if n_asym else np.zeros((0, 2))
+    theta0 = np.concatenate(
+        [[1.0, 0.0, 1.0], np.tile([0.5, 0.0, 0.5], n_asym), np.clip(mu0, -MU_BOUND, MU_BOUND).ravel()]
+    )
+    bounds = (
+        [(0.0, 1.0), (-1.0, 1.0), (0.0, 1.0)] * (1 + n_asym)  # L₀, L_l
+        + [(-MU_BOUND, MU_BOUND)] * (2 * n_asym)  # μ_l
+    )
+    res = minimize(
+        _energy_cost,
+        theta0,
+        args=(es, vhat, n_asym),
+        jac=True,
+        method="L-BFGS-B",
+        bounds=bounds,
+        options={"maxiter": max_iter},
+    )
+    theta = res.x if np.all(np.isfinite(res.x)) else theta0
+    P0, P, mu = _energy_params(theta, n_asym)
+    return P0 / scale**2, P / scale**2, mu * scale
+
+
+def _lower(q: np.ndarray) -> np.ndarray:
+    """Lower-triangular 2×2 matrices from (…, 3) entries (l00, l10, l11)."""
+    L = np.zeros((*q.shape[:-1], 2, 2))
+    L[..., 0, 0], L[..., 1, 0], L[..., 1, 1] = q[..., 0], q[..., 1], q[..., 2]
+    return L
+
+
+def _energy_params(theta: np.ndarray, n_asym: int):
+    L0 = _lower(theta[:3])
+    Ls = _lower(theta[3 : 3 + 3 * n_asym].reshape(n_asym, 3))
+    mu = theta[3 + 3 * n_asym :].reshape(n_asym, 2)
+    P0 = L0 @ L0.T + P0_FLOOR * np.eye(2)
+    return P0, Ls @ np.swapaxes(Ls, 1, 2), mu
+
+
+def _energy_cost(theta: np.ndarray, e: np.ndarray, vhat: np.ndarray, n_asym: int):
+    """The paper's penalty on ``ψ`` and its gradient with respect to θ."""
+    n = e.shape[0]
+    L0 = _lower(theta[:3])
+    Ls = _lower(theta[3 : 3 + 3 * n_asym].reshape(n_asym, 3))
+    mu = theta[3 + 3 * n_asym :].reshape(n_asym, 2)
+    P0 = L0 @ L0.T + P0_FLOOR * np.eye(2)
+    P = Ls @ np.swapaxes(Ls, 1, 2)
+    d = e[:, None, :] - mu[None]  # (N, L, 2)
+    w = 2.0 * e[:, None, :] - mu[None]  # (N, L, 2)
+    Pd = np.sum(P[None] * d[:, :, None, :], axis=-1)
+    Pw = np.sum(P[None] * w[:, :, None, :], axis=-1)
+    s = np.sum(e[:, None, :] * Pd, axis=-1)  # (N, L)
+    on = s > 0
+    m = np.where(on, s, 0.0)
+    g = 2.0 * (e @ P0.T) + 2.0 * np.sum(m[:, :, None] * Pw, axis=1)  # ∇V, (N, 2)
+    gn = np.sqrt(np.sum(g * g, axis=1))
+    gn = np.maximum(gn, 1e-12)
+    psi = np.sum(g * vhat, axis=1) / gn
+    cost = float(np.mean(0.5 * (1 + W_BAR) * np.sign(psi) * psi**2 + 0.5 * (1 - W_BAR) * psi**2))
+    dpsi = ((1 + W_BAR) * np.abs(psi) + (1 - W_BAR) * psi) / n
+    a = dpsi[:, None] * (vhat / gn[:, None] - psi[:, None] * g / gn[:, None] ** 2)  # dJ/d∇V
+    G0 = 2.0 * a.T @ e  # dJ/dP₀
+    aPw = np.sum(a[:, None, :] * Pw, axis=-1)  # (N, L)
+    coef = 2.0 * np.where(on, aPw, 0.0)  # (N, L)
+    Pe = np.sum(P[None] * e[:, None, None, :], axis=-1)  # (N, L, 2)
+    Pa = np.sum(P[None] * a[:, None, None, :], axis=-1)  # (N, L, 2)
+    GP = np.einsum("nl,ni,nlj->lij", coef, e, d) + 2.0 * np.einsum("nl,ni,nlj->lij", m, a, w)
+    gmu = -np.sum(coef[:, :, None] * Pe + 2.0 * m[:, :, None] * Pa, axis=0)  # (L, 2)
+    gL0 = (G0 + G0.T) @ L0
+    gLs = (GP + np.swapaxes(GP, 1, 2)) @ Ls
+    grad = np.concatenate(
+        [
+            [gL0[0, 0], gL0[1, 0], gL0[1, 1]],
+            np.stack([gLs[:, 0, 0], gLs[:, 1, 0], gLs[:, 1, 1]], axis=1).ravel(),
+            gmu.ravel(),
+        ]
+    )
+    return cost, grad

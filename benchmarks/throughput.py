@@ -1,0 +1,95 @@
+"""Sweep throughput against the physics floor (a benchmark that prints numbers, not a test).
+
+For the kinematic simulator, the arm with ``dls`` and the arm with ``mink`` it runs a real sweep
+of the ``linear`` method (every scenario, a few shapes) through :func:`armbench.sweep` with the
+given number of worker processes, and prints trials per second and simulated control steps per
+second over the trial phase (worker start-up and fitting excluded: the store records the trial
+phase's wall time). Beside it, the floor: the same number of MuJoCo physics steps (recorded
+control steps × substeps of each shape) run open loop by ``mujoco.rollout`` on as many threads as
+there are workers, and the ratio of the sweep's time to it.
+
+Usage::
+
+    python benchmarks/throughput.py [--shapes Angle,Sine,GShape,Multi_Models_2] [--trials 20]
+                                    [--workers 2] [--mink-trials 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from armbench import load_dataset, sweep
+from armbench.sim.arm import MIN_SUBSTEPS, ArmSimulator
+from armbench.sweep.store import Store
+
+
+def _physics_steps(df, ds, timestep: float) -> int:
+    total = 0
+    for shape, n in df.groupby("shape")["n_steps"].sum().items():
+        nsub = max(MIN_SUBSTEPS, math.ceil(ds[shape].dt / timestep - 1e-9))
+        total += int(n) * nsub
+    return total
+
+
+def floor_seconds(steps: int, threads: int, batch: int = 64) -> float:
+    """Wall time of ``steps`` open-loop physics steps of the default arm in ``mujoco.rollout``."""
+    sim = ArmSimulator()
+    m = sim.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = sim.geometry.inverse(np.array([0.0, 30.0]))
+    mujoco.mj_forward(m, d)
+    full = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    s0 = np.empty(mujoco.mj_stateSize(m, full))
+    mujoco.mj_getState(m, d, s0, full)
+    nbatch = batch * threads
+    nstep = max(1, steps // nbatch)
+    init = np.tile(s0, (nbatch, 1))
+    ctrl = np.zeros((nbatch, nstep, m.nu))
+    datas = [mujoco.MjData(m) for _ in range(threads)]
+    rollout.rollout(m, datas, init[:, :], ctrl[:, :2], nstep=2)  # warm up the pool
+    tic = time.perf_counter()
+    rollout.rollout(m, datas, init, ctrl, nstep=nstep)
+    return (time.perf_counter() - tic) * steps / (nbatch * nstep)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--shapes", default="Angle,Sine,GShape,Multi_Models_2")
+    ap.add_argument("--trials", type=int, default=20)
+    ap.add_argument("--mink-trials", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--batch-size", type=int, default=64)
+    args = ap.parse_args()
+    ds = load_dataset()
+    timestep = ArmSimulator().embodiment.timestep
+    print(f"linear, shapes {args.shapes}, all 5 scenarios, {args.workers} workers, "
+          f"batch {args.batch_size}")
+    print(f"{'simulator':<14}{'trials':>8}{'trials/s':>10}{'steps/s':>12}{'floor s':>9}"
+          f"{'sweep s':>9}{'ratio':>7}")
+    for label, sim, ik, trials in (("kinematic", "kinematic", "dls", args.trials),
+                                   ("arm dls", "arm", "dls", args.trials),
+                                   ("arm mink", "arm", "mink", args.mink_trials)):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "run"
+            df = sweep(methods="linear", shapes=args.shapes, trials=trials, sim=sim, ik=ik,
+                       out=out, workers=args.workers, batch_size=args.batch_size, progress=False)
+            with Store(out) as store:
+                wall = float(store.get_meta("last_elapsed_s"))
+        steps = int(df["n_steps"].sum())
+        line = (f"{label:<14}{len(df):>8}{len(df) / wall:>10.1f}{steps / wall:>12.0f}")
+        if sim == "arm":
+            fl = floor_seconds(_physics_steps(df, ds, timestep), args.workers)
+            line += f"{fl:>9.2f}{wall:>9.2f}{wall / fl:>7.2f}"
+        print(line, flush=True)
+
+
+if __name__ == "__main__":
+    main()
