@@ -25,6 +25,15 @@ from armbench.trial import TrialKey, TrialResult, run, run_trial
 
 __version__ = "0.1.0"
 
+
+def __getattr__(name: str):
+    if name in ("render_trial", "render_sheet", "render_row", "make_report"):
+        from armbench import render, report
+
+        return getattr(report if name == "make_report" else render, name)
+    raise AttributeError(f"module 'armbench' has no attribute {name!r}")
+
+
 __all__ = [
     "PROTOCOL_VERSION",
     "ArmbenchError",
@@ -46,7 +55,11 @@ __all__ = [
     "load_dataset",
     "load_method",
     "make_method",
+    "make_report",
     "read_results",
+    "render_row",
+    "render_sheet",
+    "render_trial",
     "run",
     "run_trial",
     "sweep",

@@ -203,6 +203,46 @@ def _print_summary(df: Any) -> None:
         print(summary_table(df).to_string())
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    from armbench import render
+
+    if args.gallery:
+        paths = render.make_gallery(args.gallery)
+        size = sum(p.stat().st_size for p in paths) / 1e6
+        print(f"{len(paths)} files, {size:.2f} MB in {args.gallery}")
+        return 0
+    # the output and the picture's options; unset ones take the library's defaults
+    picture = {k: v for k, v in (("output", args.output), ("width", args.width),
+                                 ("height", args.height), ("camera", args.camera)) if v is not None}
+    if args.shadows:
+        picture["shadows"] = True
+    if args.sheet:
+        path = render.render_sheet(
+            args.methods or args.method, args.shapes or "all", args.scenario, args.index,
+            seed=args.seed, sim=args.sim, embodiment=args.embodiment or "default",
+            ik=args.ik or "dls", overrides=_kv(args.override, "--override") or None,
+            hyper=_hyper(args.param), dataset=_dataset(args), columns=args.columns,
+            progress=True, **picture)
+        print(f"written {path}")
+        return 0
+    picture.update({k: v for k, v in (("fps", args.fps), ("time", args.time),
+                                      ("speed", args.speed)) if v is not None})
+    if args.no_inset:
+        picture["inset"] = False
+    if args.run:
+        if args.row is None:
+            raise ConfigError("--run needs --row N (the row's position in `armbench export`)")
+        path = render.render_row(args.run, args.row, **picture)
+    else:
+        path = render.render_trial(
+            args.method, args.shape, args.scenario, args.index, seed=args.seed, sim=args.sim,
+            embodiment=args.embodiment or "default", ik=args.ik or "dls",
+            overrides=_kv(args.override, "--override") or None,
+            hyper=_hyper(args.param).get(args.method), dataset=_dataset(args), **picture)
+    print(f"written {path}")
+    return 0
+
+
 #: The shapes of ``armbench quick``: a simple, a curved, a cornered and a multi-model set.
 QUICK_SHAPES = "Angle,Sine,GShape,Multi_Models_2"
 
@@ -266,6 +306,49 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--out", default=None, help="write the realized trajectory to this CSV")
     p.set_defaults(func=cmd_trial)
+
+    p = sub.add_parser("render", help="render a trial to a video (.mp4, .gif) or a still (.png), "
+                                      "or a contact sheet of many trials",
+                       description="Run a trial on the arm (the same simulation as its measures) "
+                                   "and render it headless (MUJOCO_GL=egl).")
+    p.add_argument("--method", default="linear", help="registered name or module:Class")
+    p.add_argument("--shape", default="Angle", help="shape name (see `armbench shapes`)")
+    p.add_argument("--scenario", default="none", help="none, start, push, continuous-push, "
+                                                      "moving-target")
+    p.add_argument("--index", type=int, default=0, help="trial index k (reference demo k mod 7)")
+    _add_sim_options(p)
+    p.set_defaults(sim="arm")
+    p.add_argument("-o", "--output", default=None,
+                   help="file to write; .mp4, .gif or .png (default: trial.mp4, sheet.png with "
+                        "--sheet, METHOD_SHAPE_SCENARIO_INDEX.mp4 with --run)")
+    p.add_argument("--width", type=int, default=None,
+                   help="frame width [px] (default 640; a sheet's tile: 240)")
+    p.add_argument("--height", type=int, default=None,
+                   help="frame height [px] (default 480; a sheet's tile: 180)")
+    p.add_argument("--fps", type=float, default=None, help="video frames per second (default 30)")
+    p.add_argument("--camera", default=None,
+                   help="top or perspective (the scene's cameras, with a close-up inset) or "
+                        "closeup (straight down on the paths); default top, closeup for --sheet")
+    p.add_argument("--time", type=float, default=None,
+                   help="with a .png output: the motion time to show [s] (default: the end)")
+    p.add_argument("--speed", type=float, default=None,
+                   help="playback rate: 1 = real time (default), 2 = twice as fast")
+    p.add_argument("--shadows", action="store_true", help="draw shadows (slow in software)")
+    p.add_argument("--no-inset", action="store_true", help="no close-up inset")
+    p.add_argument("--run", default=None, metavar="RUN_DIR",
+                   help="re-run and render a row of this run directory (with --row)")
+    p.add_argument("--row", type=int, default=None, metavar="N",
+                   help="the row's position in `armbench export` of --run (from 0)")
+    p.add_argument("--sheet", action="store_true",
+                   help="a contact sheet: the last frame of every --methods × --shapes trial")
+    p.add_argument("--methods", default=None,
+                   help="with --sheet: comma-separated methods or `all` (default: --method)")
+    p.add_argument("--shapes", default=None,
+                   help="with --sheet: comma-separated shapes or `all` (default: all)")
+    p.add_argument("--columns", type=int, default=None, help="with --sheet: tiles per row")
+    p.add_argument("--gallery", default=None, metavar="DIR",
+                   help="regenerate the gallery (renders/) into DIR and exit")
+    p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("run", help="run (or resume) a sweep into a run directory")
     p.add_argument("--methods", default="all",

@@ -36,7 +36,7 @@ end.
 
 Rendering is headless: ``MUJOCO_GL=egl`` (set by ``import armbench`` when there is no display) with
 Mesa's software renderer works; a missing backend is a :class:`RenderError` that says how to fix it.
-Shadows are off by default: in software they cost about five times the rest of the frame.
+Shadows are off by default: in software they make a frame about six times slower.
 
 The gallery in ``renders/`` is made by one command::
 
@@ -190,6 +190,9 @@ def replay(result: TrialResult, shape: Shape, embodiment: Embodiment | None = No
     Raises:
         RenderError: the trial failed before moving, or (arm) the replayed arm does not put its
             pen tip on the measured path.
+
+    Warns:
+        RuntimeWarning: (arm) the push force rebuilt for the arrow is not the recorded one.
     """
     if result.trajectory is None:
         raise RenderError(f"trial {_title(result.key)} failed before moving ({result.reason}): "
@@ -218,11 +221,12 @@ def replay(result: TrialResult, shape: Shape, embodiment: Embodiment | None = No
                               f"{err:.3g} mm off the measured path (tolerance "
                               f"{REPLAY_TOLERANCE} mm); please report this")
         force = result.events.get("push_force", math.nan)
-        if math.isfinite(force):
-            drawn = float(np.linalg.norm(push, axis=1).max())
-            if not math.isclose(drawn, force, rel_tol=1e-6):
-                raise RenderError(f"trial {_title(result.key)}: the replayed push force "
-                                  f"{drawn:.6g} N differs from the recorded {force:.6g} N")
+        drawn = float(np.linalg.norm(push, axis=1).max())
+        if math.isfinite(force) and drawn > 0 and not math.isclose(drawn, force, rel_tol=1e-6):
+            warnings.warn(f"trial {_title(result.key)}: the push force rebuilt for the arrow "
+                          f"({drawn:.6g} N) differs from the recorded {force:.6g} N; the arrow "
+                          "is scaled to the recorded force", RuntimeWarning, stacklevel=2)
+            rep.push[:] *= force / drawn
     return rep
 
 
@@ -317,7 +321,7 @@ class Painter:
         embodiment: the arm to draw (its model is built from it).
         width, height: frame size [px]; at most the model's offscreen buffer (1280 × 960).
         camera: ``top``, ``perspective`` (the scene's cameras) or ``closeup``.
-        shadows: draw shadows (about five times slower with a software renderer).
+        shadows: draw shadows (about six times slower with a software renderer).
         inset: add the ``closeup`` inset to the scene's cameras.
 
     Raises:
@@ -858,7 +862,8 @@ def render_trial(
         output: the file to write; its suffix picks the format.
         width, height: frame size [px] (even, for ``.mp4``).
         fps: video frames per second.
-        camera: ``top`` or ``perspective``.
+        camera: ``top`` or ``perspective`` (the scene's cameras, with the close-up inset), or
+            ``closeup`` (straight down on the paths).
         time: for a ``.png``, the motion time to show [s] (default: the end).
         speed: playback rate (1 = real time, 2 = twice as fast).
         shadows: draw shadows (slow in software).

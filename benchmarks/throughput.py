@@ -28,6 +28,7 @@ from mujoco import rollout
 
 from armbench import load_dataset, sweep
 from armbench.sim.arm import MIN_SUBSTEPS, ArmSimulator
+from armbench.sim.workspace import to_table
 from armbench.sweep.store import Store
 
 
@@ -44,7 +45,7 @@ def floor_seconds(steps: int, threads: int, batch: int = 64) -> float:
     sim = ArmSimulator()
     m = sim.model
     d = mujoco.MjData(m)
-    d.qpos[:] = sim.geometry.inverse(np.array([0.0, 30.0]))
+    d.qpos[:] = sim.geometry.inverse(to_table(np.array([-20.0, 30.0])))  # a LASA point
     mujoco.mj_forward(m, d)
     full = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
     s0 = np.empty(mujoco.mj_stateSize(m, full))

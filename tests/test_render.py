@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import imageio.v2 as imageio
@@ -40,7 +41,9 @@ TRIAL = ("linear", "Angle", "push", 3)
 
 @pytest.fixture(scope="module")
 def rep():
-    return replay_trial(*TRIAL)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the arrow's rebuilt force must be the recorded one
+        return replay_trial(*TRIAL)
 
 
 @pytest.fixture(scope="module")

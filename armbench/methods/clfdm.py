@@ -53,6 +53,8 @@ W_BAR = 1e-4
 #: ``δ``: ``P₀ = L₀L₀ᵀ + δI`` during learning, with positions scaled by their RMS distance to the
 #: target and the Cholesky entries bounded by 1: keeps ``P₀`` well conditioned (≤ 21).
 P0_FLOOR = 0.1
+FAR_RATE = 1.0
+EULER_CAP = 0.5
 #: The centres ``μ_l`` stay within this many RMS distances of the target.
 MU_BOUND = 3.0
 
@@ -159,14 +161,16 @@ class CLFDM(Method):
         self.P0, self.P = self.P0 / norm, self.P / np.sqrt(norm)
         r0 = self.target_radius if self.target_radius is not None else 0.1 * shape.span
         c = self.target_rate if self.target_rate is not None else near_target_rate(shape, r0)
-        kappa0 = self.kappa0 if self.kappa0 is not None else 1.0 / r0**2
-        if self.rho0 is not None:
-            rho0 = self.rho0
+        t_min = min(d.duration for d in shape.demos)
+        rho0 = self.rho0 if self.rho0 is not None else FAR_RATE / t_min
+        if self.kappa0 is not None:
+            kappa0 = self.kappa0
         else:
             ang = np.linspace(0.0, 2.0 * np.pi, 720, endpoint=False)
             ring = 1e-3 * r0 * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-            lam = float(np.min(energy(ring, self.P0, self.P, self.mu)) / (1e-3 * r0) ** 2)
-            rho0 = 2.0 * c * lam / kappa0
+            q = energy(ring, self.P0, self.P, self.mu) / (1e-3 * r0) ** 2  # V/‖e‖² near 0
+            lam = min(float(q.max()), EULER_CAP * float(q.min()) / (c * shape.dt))
+            kappa0 = 2.0 * c * lam / rho0
         self.rho0_, self.kappa0_, self.target_radius_ = float(rho0), float(kappa0), float(r0)
         return self
 

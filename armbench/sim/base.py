@@ -153,14 +153,12 @@ class Simulator(ABC):
         return {}
 
     def _target_velocity(self, state: Any, setups: Sequence[TrialSetup], t: float) -> np.ndarray:
-        """How fast each target moves during the control period from ``t`` [mm/s], (K, 2)."""
-        out = np.zeros((len(setups), 2))
-        for k, s in enumerate(setups):
-            if s.params.scenario == "moving-target":
-                t0, t1 = s.params.interval  # type: ignore[misc]
-                if t0 <= t < t1:
-                    out[k] = s.params.push_velocity
-        return out
+        """How fast each target moves during the control period from ``t`` [mm/s], (K, 2).
+
+        ``b·u`` while ``t_p ≤ t < t_p + τ_d`` for ``moving-target`` trials (SPEC §4.2), else 0.
+        """
+        move_from, move_to, move_vel = self._schedule
+        return move_vel * ((move_from <= t) & (t < move_to))[:, None]
 
     # ---------------------------------------------------------------- the loop
     def simulate(self, method: Any, shape: Shape, setups: Sequence[TrialSetup]) -> list[Outcome]:
@@ -193,6 +191,7 @@ class Simulator(ABC):
         except Exception as exc:
             raise MethodFailure("reset", exc) from exc
         has_finished = callable(getattr(method, "finished", None))
+        self._schedule = _target_schedule(setups)
         state = self._begin(shape, setups)
 
         pos = np.zeros((n_max, K, 2))
@@ -214,35 +213,38 @@ class Simulator(ABC):
                 raise MethodFailure("velocity", exc) from exc
             elapsed = (time.perf_counter() - tic) * 1e3 / K
             v, bad = _check_velocity(v, K)
-            done = np.zeros(K, dtype=bool)
+            done = None
             if has_finished:
                 try:
-                    done = np.asarray(method.finished(x.copy(), target.copy(), t), bool)
-                    done = np.broadcast_to(done, (K,))
+                    done = np.broadcast_to(
+                        np.asarray(method.finished(x.copy(), target.copy(), t), bool), (K,))
                 except Exception as exc:
                     raise MethodFailure("finished", exc) from exc
-            idx = np.flatnonzero(active)
-            pos[step, idx], tgt[step, idx], call_ms[step, idx] = x[idx], target[idx], elapsed
+            # record every row: a motion that has ended is frozen and its rows past its length
+            # are never read
             realized = xdot if xdot is not None else self._realized_velocity(state, v, t)
-            vel[step, idx] = realized[idx]
-            length[idx] += 1
-            for k in idx:
-                if bad[k]:
+            pos[step], vel[step], tgt[step], call_ms[step] = x, realized, target, elapsed
+            length += active
+            failed_now = np.zeros(K, dtype=bool)
+            if bad is not None:
+                for k in np.flatnonzero(active & bad.astype(bool)):
                     status[k], reason[k] = "failed", f"t={t:.3f}s: {bad[k]}"
-            failed_now = active & (status == "failed")
-            settled = t + 1e-12 >= settle
-            arrived = (np.linalg.norm(x - target, axis=1) < END_DISTANCE) & (
-                np.linalg.norm(vel[step], axis=1) < END_SPEED
+                    failed_now[k] = True
+            d = x - target
+            arrived = (np.einsum("ij,ij->i", d, d) < END_DISTANCE**2) & (
+                np.einsum("ij,ij->i", realized, realized) < END_SPEED**2
             )
-            ended = active & settled & (arrived | done)
+            if done is not None:
+                arrived |= done
+            ended = active & (t + 1e-12 >= settle) & arrived & ~failed_now
             timed = active & ~ended & ~failed_now & (t + 1e-12 >= limits)
-            status[timed] = "timed_out"
             for k in np.flatnonzero(timed):
+                status[k] = "timed_out"
                 reason[k] = f"time limit {limits[k]:.3f} s reached before the target"
             active &= ~(ended | timed | failed_now)
             if not active.any():
                 break
-            v = np.where(active[:, None], v, 0.0)
+            v = v * active[:, None]
             self._advance(state, v, t, active, target)
             target = target + dt * self._target_velocity(state, setups, t) * active[:, None]
 
@@ -263,8 +265,8 @@ class Simulator(ABC):
         return outcomes
 
 
-def _check_velocity(v: Any, K: int) -> tuple[np.ndarray, list[str]]:
-    """Validate a method's answer; returns the (K, 2) float array and a reason per bad row.
+def _check_velocity(v: Any, K: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """Validate a method's answer: the (K, 2) float array, and a reason per bad row (or None).
 
     An answer of the wrong shape or type cannot be pinned to one motion of the batch: it raises
     :class:`MethodFailure`, and the batch is re-run trial by trial.
@@ -280,14 +282,26 @@ def _check_velocity(v: Any, K: int) -> tuple[np.ndarray, list[str]]:
         raise MethodFailure("velocity", TypeError(f"velocity has dtype {arr.dtype}, "
                                                   "expected float"))
     arr = arr.astype(float, copy=False)
-    bad = [""] * K
+    speed2 = np.einsum("ij,ij->i", arr, arr)  # NaN or inf where the row is not finite
+    if np.all(speed2 <= MAX_SPEED**2):  # the common case: every row fine
+        return arr, None
+    bad = np.full(K, "", dtype=object)
     finite = np.isfinite(arr).all(axis=1)
-    speed = np.linalg.norm(np.where(finite[:, None], arr, 0.0), axis=1)
-    for k in np.flatnonzero(~finite):
-        bad[k] = "velocity is NaN or infinite"
-    for k in np.flatnonzero(finite & (speed > MAX_SPEED)):
-        bad[k] = f"velocity {speed[k]:.3g} mm/s exceeds the limit of {MAX_SPEED:.0f} mm/s"
+    bad[~finite] = "velocity is NaN or infinite"
+    for k in np.flatnonzero(finite & ~(speed2 <= MAX_SPEED**2)):
+        bad[k] = f"velocity {np.sqrt(speed2[k]):.3g} mm/s exceeds the limit of {MAX_SPEED:.0f} mm/s"
     return np.where(finite[:, None], arr, 0.0), bad
+
+
+def _target_schedule(setups: Sequence[TrialSetup]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """When and how fast each trial's target moves: from (K,), to (K,) [s], velocity (K, 2)."""
+    K = len(setups)
+    move_from, move_to, move_vel = np.full(K, np.inf), np.full(K, -np.inf), np.zeros((K, 2))
+    for k, s in enumerate(setups):
+        if s.params.scenario == "moving-target":
+            move_from[k], move_to[k] = s.params.t_p, s.params.t_p + s.params.duration
+            move_vel[k] = s.params.push_velocity
+    return move_from, move_to, move_vel
 
 
 def _failed(setup: TrialSetup, reason: str) -> Outcome:

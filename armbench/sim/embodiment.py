@@ -20,10 +20,12 @@ force_limit     20, 10 N·m          stall torques of small servos; the largest 
                                     pushes need at most 12.5 and 7.7 N·m: they do not saturate
 velocity_limit  3, 3 rad/s          no-load speed of such servos (≈ 30 rpm); LASA speeds need
                                     < 1 rad/s
-timestep        0.002 s             the largest physics step; each control period (the shape's
-                                    dt, 2.3–8.1 ms) is split into ``ceil(dt / timestep)`` equal
-                                    substeps. Against 0.25 ms steps the pen-tip path moves by
-                                    < 0.02 mm unperturbed, < 0.05 mm pushed
+timestep        0.004 s             the largest physics step: each control period (the shape's
+                                    dt, 2.3–8.1 ms) is split into ``max(2, ceil(dt / timestep))``
+                                    equal substeps of 1.2–4 ms. Against 0.25 ms steps the pen-tip
+                                    path moves by < 0.02 mm unperturbed and < 0.09 mm pushed (the
+                                    realized displacement by < 0.03 mm); 2 ms steps bring that to
+                                    0.015 and 0.06 mm at 1.2× the cost of a sweep
 ==============  ==================  ===============================================================
 
 ``heavy`` triples both link masses (and so their inertia): servo time constants of 9 and 21 ms,
