@@ -176,6 +176,10 @@ class Shape:
 
     def fingerprint(self) -> str:
         """A SHA-256 of the shape's name, dt and arrays (hex, 16 characters)."""
+        return self._fingerprint
+
+    @cached_property
+    def _fingerprint(self) -> str:
         h = hashlib.sha256()
         _hash_shape(h, self)
         return h.hexdigest()[:16]

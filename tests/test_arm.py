@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-from armbench.data import load_dataset
 from armbench.errors import ConfigError, UnknownNameError
 from armbench.methods import make_method
 from armbench.scenarios import PUSH_DURATION, draw_params
@@ -18,11 +17,6 @@ from armbench.sim.base import setup_trial
 from armbench.sim.ik import site_jacobian
 from armbench.sim.kinematic import KinematicSimulator
 from armbench.sim.workspace import SCALE, to_lasa, to_table
-
-
-@pytest.fixture(scope="module")
-def lasa():
-    return load_dataset()
 
 
 @pytest.fixture(scope="module")

@@ -156,6 +156,13 @@ def test_unknown_names_list_the_valid_ones():
         get_embodiment("default", {"kvv": 3})
 
 
+def test_overrides_accept_numbers_pairs_and_strings():
+    a = get_embodiment("default", {"kv": "20,10", "force_limit": "4", "timestep": "0.002"})
+    b = get_embodiment("default", {"kv": [20, 10], "force_limit": 4, "timestep": 0.002})
+    assert (a.kv, a.force_limit, a.timestep) == (b.kv, b.force_limit, b.timestep)
+    assert a.kv == (20.0, 10.0) and a.force_limit == (4.0, 4.0)
+
+
 def test_parse_overrides_reads_the_cli_form():
     assert parse_overrides("kv=20,10;timestep=0.001") == {"kv": (20.0, 10.0), "timestep": 0.001}
     assert parse_overrides(["force-limit=4"]) == {"force_limit": 4.0}

@@ -1,35 +1,48 @@
 """CLF-DM, control-Lyapunov-function-based dynamic movements (Khansari-Zadeh & Billard, RAS 62(6), 2014).
 
-Notation (the paper's): ``e = x − target`` [mm], ``ė`` [mm/s], ``f̂(e)`` the learned regression of
-``ė`` on ``e`` (here GMR), ``V(e)`` the control Lyapunov function, ``L`` asymmetric terms.
+Notation (the paper's, in target-relative coordinates so that a moving target is followed):
 
-Energy, a weighted sum of asymmetric quadratic functions (WSAQF)::
+=============  ===================================================================================
+``e``          ``x − target`` [mm]; ``ė`` its velocity [mm/s]
+``f̂(e)``       the learned regression of ``ė`` on ``e``: GMR, as in the paper
+``V(e)``       the control Lyapunov function, a weighted sum of asymmetric quadratic functions
+``P₀, P_l``    its positive (semi-)definite matrices [1/mm²], ``l = 1 … L``; ``μ_l`` its centres [mm]
+``ρ₀, κ₀``     the paper's robustness margin ``ρ(e) = ρ₀ (1 − exp(−κ₀ ‖e‖²))`` [1/s], [1/mm²]
+``ε, c₀, r₀``  guaranteed convergence rates [1/s] everywhere and near the target, and the reach of
+               the latter [mm] (ours, as in :mod:`armbench.methods.seds`)
+=============  ===================================================================================
+
+Energy (WSAQF)::
 
     V(e) = eᵀP₀e + Σ_l β_l(e) (eᵀP_l (e − μ_l))²,   β_l(e) = 1 if eᵀP_l(e − μ_l) ≥ 0 else 0,
 
-with ``P_l = L_l L_lᵀ`` (Cholesky parameterization, ``P₀ = L₀L₀ᵀ + δI ≻ 0``). ``V`` is zero only at
-the target, radially unbounded, and ``eᵀ∇V(e) > 0`` for ``e ≠ 0``. It is learned by minimizing the
-paper's smooth penalty on the normalized derivative ``ψ_n = ∇V(e_n)ᵀė_n / (‖∇V(e_n)‖ ‖ė_n‖)``
-along the demonstrations, ``J = mean_n [(1 + w̄)/2 sign(ψ_n) ψ_n² + (1 − w̄)/2 ψ_n²]`` (``w̄ = 10⁻⁴``,
-so violations ``ψ > 0`` cost ``ψ²`` and compliance earns a little), with L-BFGS-B and the analytic
-gradient; then ``V`` is scaled so that its mean over the demonstrations' starts is 1.
+with ``P_l = L_l L_lᵀ`` and ``P₀ = L₀L₀ᵀ + δI`` (Cholesky parameterization). ``V`` is zero only at
+the target, radially unbounded, and ``eᵀ∇V(e) ≥ 2V(e) > 0`` for ``e ≠ 0``. It is learned by
+minimizing the paper's smooth penalty on ``ψ_n = ∇V(e_n)ᵀė_n / (‖∇V(e_n)‖ ‖ė_n‖)`` along the
+demonstrations, ``J = mean_n [(1 + w̄)/2 sign(ψ_n) ψ_n² + (1 − w̄)/2 ψ_n²]`` (``w̄ = 10⁻⁴``: a
+violation ``ψ > 0`` costs ``ψ²``, compliance earns a little), with L-BFGS-B and the analytic
+gradient, positions scaled by their RMS distance to the target, Cholesky entries in ``[−1, 1]``
+and centres within 1.5 RMS distances (bounds that keep ``V`` from growing steep where there are no
+data); then ``V`` is scaled so that its mean over the demonstrations' starts is 1.
 
-Runtime correction (the paper's eq. 19, in closed form): with ``u = f̂(e)`` and
-``ρ(e) = ρ₀ (1 − exp(−κ₀ ‖e‖²))``, if ``∇V(e)ᵀu > −ρ(e)`` then
-``u ← u − ((∇V(e)ᵀu + ρ(e)) / ‖∇V(e)‖²) ∇V(e)``. So ``V̇ ≤ −ρ(e) < 0`` away from the target: the
-target is globally asymptotically stable.
+Runtime correction (the paper's eq. 19, in closed form): with ``u = f̂(e)``, if
+``∇V(e)ᵀu > −ρ(e)`` then ``u ← u − ((∇V(e)ᵀu + ρ(e)) / ‖∇V(e)‖²) ∇V(e)``. Afterwards
+``V̇ = ∇Vᵀu ≤ −ρ(e) < 0`` away from the target: the target is globally asymptotically stable.
 
-Our choices, for the benchmark's end rule (within 1 mm, slower than 1 mm/s, SPEC §4.3):
+Our choices, for the benchmark's end rule (within 1 mm, slower than 1 mm/s, in 3 × the reference
+demonstration's duration, SPEC §4.3):
 
+- The margin is ``ρ(e) = max(ρ₀ (1 − exp(−κ₀‖e‖²)), (ε + c₀ exp(−‖e‖²/2r₀²)) eᵀ∇V(e))``. The
+  paper's term alone bounds ``V̇`` by a constant far from the target, which is slow wherever ``V``
+  is large; since ``eᵀ∇V ≥ 2V`` the second term makes ``V`` decay at least as ``exp(−2εt)``
+  everywhere and as ``exp(−2(ε + exp(−½)c₀)t)`` within ``r₀`` — SEDS's guarantee with ``V = eᵀe``.
+  It moves the correction at most ``(ε + c₀)‖e‖`` along ``−∇V``, so explicit Euler at the
+  demonstrations' sample period stays stable. ``c₀`` defaults to
+  :func:`armbench.methods.gmm.near_target_rate`.
 - GMR's velocity at the target, ``f̂₀ = GMR(0)``, is generally not zero, and after the correction
-  its part along the level set of ``V`` would keep circling the target. It is removed near the
-  target: ``f̂(e) = GMR(e) − f̂₀ exp(−‖e‖²/2r₀²)``, so ``f̂(0) = 0``.
-- ``ρ₀, κ₀`` default to a guaranteed rate near the target: ``κ₀ = 1/r₀²`` and
-  ``ρ₀ = 2 c λ̄ / κ₀``, where ``λ̄`` is the largest ``V(e)/‖e‖²`` as ``e → 0`` and ``c`` is
-  :func:`armbench.methods.gmm.near_target_rate`. Near the target ``ρ(e) ≈ ρ₀κ₀‖e‖² ≥ 2cV(e)``, so
-  ``V`` decays at least as ``exp(−2ct)`` there even where the demonstrations' field is slow, and
-  far away ``ρ`` is small (``ρ₀``, about ``2c V`` at ``r₀``) and rarely changes the motion.
-- GMR is fitted as in :mod:`armbench.methods.gmr` (with the target as a rest point).
+  its part along the level set of ``V`` would circle the target faster than the end rule's 1 mm/s.
+  It is removed near the target: ``f̂(e) = GMR(e) − f̂₀ exp(−‖e‖²/2r₀²)``, so ``f̂(0) = 0``.
+- GMR is fitted as in :mod:`armbench.methods.gmr`, with the target as a rest point.
 """
 
 from __future__ import annotations
@@ -38,6 +51,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from armbench.data import Shape
+from armbench.errors import ConfigError, MethodError
 from armbench.methods.base import Method, register
 from armbench.methods.gmm import (
     GMM,
@@ -50,13 +64,11 @@ from armbench.methods.gmm import (
 
 #: ``w̄``, the paper's small reward for compliant samples in the energy's cost.
 W_BAR = 1e-4
-#: ``δ``: ``P₀ = L₀L₀ᵀ + δI`` during learning, with positions scaled by their RMS distance to the
-#: target and the Cholesky entries bounded by 1: keeps ``P₀`` well conditioned (≤ 21).
+#: ``δ``: ``P₀ = L₀L₀ᵀ + δI`` during learning (positions scaled by their RMS distance to the target,
+#: Cholesky entries in [−1, 1]): keeps ``P₀`` well conditioned (≤ 21).
 P0_FLOOR = 0.1
-FAR_RATE = 1.0
-EULER_CAP = 0.5
 #: The centres ``μ_l`` stay within this many RMS distances of the target.
-MU_BOUND = 3.0
+MU_BOUND = 1.5
 
 
 @register("clfdm")
@@ -71,11 +83,12 @@ class CLFDM(Method):
         subsample: learn from every this many samples of each demonstration.
         rest_weight: GMR's extra rest samples at the target, as a fraction of the data (see
             :func:`armbench.methods.gmm.fit_velocity_gmm`).
-        rho0: ``ρ₀`` [1/s, in units of the normalized energy]; ``None`` derives it (module
-            docstring).
-        kappa0: ``κ₀`` [1/mm²]; ``None`` is ``1/r₀²``.
-        target_rate: ``c``, the guaranteed convergence rate near the target [1/s], used by the
-            default ``ρ₀``; ``None`` sets it from the shape.
+        rho0: ``ρ₀`` [1/s, in units of the normalized energy, which is 1 at the starts]; ``None``
+            is ``0.1 / τ`` (``τ`` the mean demonstration duration [s]).
+        kappa0: ``κ₀`` [1/mm²]; ``None`` is one over the mean squared distance of the
+            demonstrations from the target.
+        min_rate: ``ε``, the rate at which ``V`` decays at least as ``exp(−2εt)`` everywhere [1/s].
+        target_rate: ``c₀``, the extra rate near the target [1/s]; ``None`` sets it from the shape.
         target_radius: ``r₀`` [mm]; ``None`` is 10 % of the span.
         max_iter: at most this many L-BFGS-B iterations for the energy.
 
@@ -85,7 +98,8 @@ class CLFDM(Method):
         P0: ``P₀``, shape (2, 2) [1/mm²].
         P: ``P_l``, shape (L, 2, 2) [1/mm²].
         mu: ``μ_l``, shape (L, 2) [mm].
-        rho0_, kappa0_, target_radius_: the ``ρ₀`` [1/s], ``κ₀`` [1/mm²] and ``r₀`` [mm] in use.
+        rho0_, kappa0_, target_rate_, target_radius_: the ``ρ₀`` [1/s], ``κ₀`` [1/mm²], ``c₀``
+            [1/s] and ``r₀`` [mm] in use.
     """
 
     state_keys = (
@@ -98,6 +112,7 @@ class CLFDM(Method):
         "mu",
         "rho0_",
         "kappa0_",
+        "target_rate_",
         "target_radius_",
     )
 
@@ -111,18 +126,25 @@ class CLFDM(Method):
         rest_weight: float = 0.03,
         rho0: float | None = None,
         kappa0: float | None = None,
+        min_rate: float = 0.1,
         target_rate: float | None = None,
         target_radius: float | None = None,
         max_iter: int = 500,
     ) -> None:
         if n_components < 1:
-            raise ValueError(f"n_components must be at least 1, got {n_components}")
+            raise ConfigError(f"n_components must be at least 1, got {n_components}")
+        if subsample < 1:
+            raise ConfigError(f"subsample must be a positive integer, got {subsample}")
+        if max_iter < 1:
+            raise ConfigError(f"max_iter must be at least 1, got {max_iter}")
         if n_asym < 0:
-            raise ValueError(f"n_asym must be non-negative, got {n_asym}")
+            raise ConfigError(f"n_asym must be non-negative, got {n_asym}")
         if not reg >= 0:
-            raise ValueError(f"reg must be non-negative, got {reg}")
+            raise ConfigError(f"reg must be non-negative, got {reg}")
         if not rest_weight >= 0:
-            raise ValueError(f"rest_weight must be non-negative, got {rest_weight}")
+            raise ConfigError(f"rest_weight must be non-negative, got {rest_weight}")
+        if not min_rate > 0:
+            raise ConfigError(f"min_rate must be positive, got {min_rate}")
         for name, value in (
             ("rho0", rho0),
             ("kappa0", kappa0),
@@ -130,7 +152,7 @@ class CLFDM(Method):
             ("target_radius", target_radius),
         ):
             if value is not None and not value > 0:
-                raise ValueError(f"{name} must be positive (or None for automatic), got {value}")
+                raise ConfigError(f"{name} must be positive (or None for automatic), got {value}")
         self.n_components = int(n_components)
         self.n_asym = int(n_asym)
         self.reg = float(reg)
@@ -140,11 +162,12 @@ class CLFDM(Method):
         self.rho0 = None if rho0 is None else float(rho0)
         self.kappa0 = None if kappa0 is None else float(kappa0)
         self.target_rate = None if target_rate is None else float(target_rate)
+        self.min_rate = float(min_rate)
         self.target_radius = None if target_radius is None else float(target_radius)
         self.max_iter = int(max_iter)
         self.priors = self.means = self.covs = self.bias = None
         self.P0 = self.P = self.mu = None
-        self.rho0_ = self.kappa0_ = self.target_radius_ = float("nan")
+        self.rho0_ = self.kappa0_ = self.target_rate_ = self.target_radius_ = float("nan")
         self._regressor: Regressor | None = None
 
     # ------------------------------------------------------------------ learning
@@ -160,25 +183,33 @@ class CLFDM(Method):
         norm = float(np.mean(energy(starts, self.P0, self.P, self.mu)))
         self.P0, self.P = self.P0 / norm, self.P / np.sqrt(norm)
         r0 = self.target_radius if self.target_radius is not None else 0.1 * shape.span
-        c = self.target_rate if self.target_rate is not None else near_target_rate(shape, r0)
-        t_min = min(d.duration for d in shape.demos)
-        rho0 = self.rho0 if self.rho0 is not None else FAR_RATE / t_min
-        if self.kappa0 is not None:
-            kappa0 = self.kappa0
-        else:
-            ang = np.linspace(0.0, 2.0 * np.pi, 720, endpoint=False)
-            ring = 1e-3 * r0 * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-            q = energy(ring, self.P0, self.P, self.mu) / (1e-3 * r0) ** 2  # V/‖e‖² near 0
-            lam = min(float(q.max()), EULER_CAP * float(q.min()) / (c * shape.dt))
-            kappa0 = 2.0 * c * lam / rho0
-        self.rho0_, self.kappa0_, self.target_radius_ = float(rho0), float(kappa0), float(r0)
+        self.target_radius_ = float(r0)
+        self.target_rate_ = float(
+            self.target_rate if self.target_rate is not None else near_target_rate(shape, r0)
+        )
+        self.rho0_ = float(self.rho0 if self.rho0 is not None else 0.1 / shape.mean_duration)
+        scale = float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
+        self.kappa0_ = float(self.kappa0 if self.kappa0 is not None else 1.0 / scale**2)
         return self
 
     # ------------------------------------------------------------------ reproduction
+    def margin(self, e: np.ndarray, grad: np.ndarray | None = None) -> np.ndarray:
+        """``ρ(e)``, the decrease of ``V`` the correction enforces, for points e (N, 2); (N,).
+
+        Args:
+            e: positions relative to the target [mm].
+            grad: ``∇V(e)`` if already computed, (N, 2).
+        """
+        g = energy_gradient(e, self.P0, self.P, self.mu) if grad is None else grad
+        r2 = np.sum(e * e, axis=1)
+        paper = self.rho0_ * (1.0 - np.exp(-self.kappa0_ * r2))
+        rate = self.min_rate + self.target_rate_ * np.exp(-0.5 * r2 / self.target_radius_**2)
+        return np.maximum(paper, rate * np.sum(e * g, axis=1))
+
     def _gmr(self) -> Regressor:
         if self._regressor is None:
             if self.priors is None:
-                raise RuntimeError("clfdm is not fitted: call fit(shape) first")
+                raise MethodError("clfdm velocity() called before fit(shape)")
             gmm = GMM(np.asarray(self.priors), np.asarray(self.means), np.asarray(self.covs))
             self._regressor = Regressor.from_gmm(gmm, n_in=2)
         return self._regressor
@@ -188,7 +219,7 @@ class CLFDM(Method):
         r2 = np.sum(e * e, axis=1)  # (N,)
         u = self._gmr()(e) - np.exp(-0.5 * r2 / self.target_radius_**2)[:, None] * self.bias
         g = energy_gradient(e, self.P0, self.P, self.mu)  # (N, 2)
-        rho = self.rho0_ * (1.0 - np.exp(-self.kappa0_ * r2))
+        rho = self.margin(e, g)
         excess = np.sum(g * u, axis=1) + rho  # V̇ + ρ before the correction
         g2 = np.sum(g * g, axis=1)
         fix = (excess > 0) & (g2 > 0)

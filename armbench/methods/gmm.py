@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armbench.errors import ConfigError
+
 __all__ = [
     "GMM",
     "Regressor",
@@ -163,7 +165,7 @@ def fit_gmm(
     data = np.asarray(data, dtype=float)
     n = data.shape[0]
     if not 1 <= n_components <= n:
-        raise ValueError(f"n_components must be between 1 and the {n} points, got {n_components}")
+        raise ConfigError(f"n_components must be between 1 and the {n} points, got {n_components}")
     centre = data.mean(axis=0)
     scale = data.std(axis=0)
     scale[scale <= 0] = 1.0
@@ -275,7 +277,7 @@ def training_data(shape, subsample: int) -> tuple[np.ndarray, np.ndarray]:
         ``e`` positions relative to the target (N, 2) [mm] and ``ė`` velocities (N, 2) [mm/s].
     """
     if subsample < 1:
-        raise ValueError(f"subsample must be a positive integer, got {subsample}")
+        raise ConfigError(f"subsample must be a positive integer, got {subsample}")
     target = shape.target
     e, v = [], []
     for d in shape.demos:

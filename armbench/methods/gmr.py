@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from armbench.data import Shape
+from armbench.errors import ConfigError, MethodError
 from armbench.methods.base import Method, register
 from armbench.methods.gmm import GMM, Regressor, fit_velocity_gmm, training_data
 
@@ -47,15 +48,17 @@ class GMR(Method):
         rest_weight: float = 0.03,
     ) -> None:
         if n_components < 1:
-            raise ValueError(f"n_components must be at least 1, got {n_components}")
+            raise ConfigError(f"n_components must be at least 1, got {n_components}")
+        if subsample < 1:
+            raise ConfigError(f"subsample must be a positive integer, got {subsample}")
         if not reg >= 0:
-            raise ValueError(f"reg must be non-negative, got {reg}")
+            raise ConfigError(f"reg must be non-negative, got {reg}")
         self.n_components = int(n_components)
         self.reg = float(reg)
         self.seed = int(seed)
         self.subsample = int(subsample)
         if not rest_weight >= 0:
-            raise ValueError(f"rest_weight must be non-negative, got {rest_weight}")
+            raise ConfigError(f"rest_weight must be non-negative, got {rest_weight}")
         self.rest_weight = float(rest_weight)
         self.priors = self.means = self.covs = None
         self._regressor: Regressor | None = None
@@ -71,7 +74,7 @@ class GMR(Method):
     def _gmr(self) -> Regressor:
         if self._regressor is None:
             if self.priors is None:
-                raise RuntimeError("gmr is not fitted: call fit(shape) first")
+                raise MethodError("gmr velocity() called before fit(shape)")
             gmm = GMM(np.asarray(self.priors), np.asarray(self.means), np.asarray(self.covs))
             self._regressor = Regressor.from_gmm(gmm, n_in=2)
         return self._regressor

@@ -36,6 +36,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from armbench.data import Shape
+from armbench.errors import ConfigError, MethodError
 from armbench.methods.base import Method, register
 from armbench.methods.gmm import Regressor, fit_gmm, near_target_rate, training_data
 
@@ -83,14 +84,18 @@ class SEDS(Method):
         max_iter: int = 300,
     ) -> None:
         if n_components < 1:
-            raise ValueError(f"n_components must be at least 1, got {n_components}")
+            raise ConfigError(f"n_components must be at least 1, got {n_components}")
+        if subsample < 1:
+            raise ConfigError(f"subsample must be a positive integer, got {subsample}")
+        if max_iter < 1:
+            raise ConfigError(f"max_iter must be at least 1, got {max_iter}")
         if not reg > 0:
-            raise ValueError(f"reg must be positive, got {reg}")
+            raise ConfigError(f"reg must be positive, got {reg}")
         if not min_rate > 0:
-            raise ValueError(f"min_rate must be positive, got {min_rate}")
+            raise ConfigError(f"min_rate must be positive, got {min_rate}")
         for name, value in (("target_rate", target_rate), ("target_radius", target_radius)):
             if value is not None and not value > 0:
-                raise ValueError(f"{name} must be positive (or None for automatic), got {value}")
+                raise ConfigError(f"{name} must be positive (or None for automatic), got {value}")
         self.n_components = int(n_components)
         self.reg = float(reg)
         self.seed = int(seed)
@@ -146,7 +151,7 @@ class SEDS(Method):
     def _f(self) -> Regressor:
         if self._field is None:
             if self.A is None:
-                raise RuntimeError("seds is not fitted: call fit(shape) first")
+                raise MethodError("seds velocity() called before fit(shape)")
             A = np.asarray(self.A, dtype=float)
             self._field = Regressor(self.priors, self.means, self.covs, A, np.zeros(A.shape[:2]))
         return self._field

@@ -10,9 +10,10 @@ physics ``max(2, ceil(Δt / timestep))`` equal substeps.
 The batch of K arms is a persistent :class:`mujoco.batch.Batch` (one ``MjData`` per arm, stepped
 in C on one thread: processes give parallelism). Each call steps only the arms still moving and
 computes the position and velocity stages at the new state, so the sensors describe the state the
-method reacts to and cost no extra step. Everything between calls is vectorized over the batch;
-the per-arm Python loop is the ``mink`` solver's alone. Each arm's physics is that of an ``MjData``
-stepped by itself, so a trial gives bit-identical arrays whatever else shares its batch.
+method reacts to (a persistent batch reuses those stages in its next step: ~5 % extra).
+Everything between calls is vectorized over the batch; the per-arm Python loop is the ``mink``
+solver's alone. Each arm's physics is that of an ``MjData`` stepped by itself, so a trial gives
+bit-identical arrays whatever else shares its batch.
 
 Perturbations (SPEC §4.2, arm column):
 
@@ -26,15 +27,15 @@ Perturbations (SPEC §4.2, arm column):
   moment ``(p_tip − x_com) × F``, updated every control period.
 - ``continuous-push``: a constant ``F = D(q) · b·u`` over ``[t_p, t_p + τ_d)``, ``D`` at its start.
 - ``moving-target``: the ``target`` mocap body moves by ``Δt · b·u`` every control period of the
-  interval, on the same path as the target the loop gives the method.
+  interval; the loop moves the target it gives the method by the same schedule
+  (:meth:`ArmSimulator._target_velocity`), and the mocap sits on it during every period.
 
 Events (``Outcome.events``): each ``push`` and ``continuous-push`` trial runs beside its unpushed
 twin (the same trial without the force) in the same lockstep batch — pushed trials with the same
 start share it; ``realized_displacement`` is the peak distance between the pushed and the
 unpushed pen-tip paths sampled at the same times [LASA mm], ``push_force`` the force's magnitude
-[N]. ``moving-target`` trials record ``target_mocap_error``, the largest
-distance between the mocap body and the target the method was given [LASA mm] (zero up to
-rounding).
+[N]. ``moving-target`` trials record ``target_mocap_error``, the largest distance between the
+mocap body and the target the method was given [LASA mm] (zero up to rounding).
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ from armbench.sim.embodiment import load_embodiment
 from armbench.sim.ik import IKSolver, make_ik, site_jacobian
 from armbench.sim.workspace import (
     SCALE,
+    WORKSPACE_RADIUS,
     ArmGeometry,
     to_lasa,
     to_table,
@@ -227,7 +229,7 @@ class ArmSimulator(Simulator):
             raise ConfigError(
                 f"shape {shape.name!r}: the start {start[k].round(2).tolist()} mm lies outside "
                 f"the arm's reach (table point {to_table(start[k]).round(4).tolist()} m); "
-                f"the LASA workspace is a disk of 100 mm around the target"
+                f"the LASA workspace is a disk of {WORKSPACE_RADIUS:g} mm around the target"
             )
         target = np.array([s.target for s in setups], float)
         batch.bind("qpos")[:] = q

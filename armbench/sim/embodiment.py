@@ -50,6 +50,7 @@ from armbench.errors import ConfigError, UnknownNameError
 
 __all__ = [
     "MODELS_DIR",
+    "PARAMETERS",
     "PRESETS",
     "SCENE_XML",
     "Embodiment",
@@ -123,6 +124,7 @@ _RANGES: dict[str, tuple[bool, float, float, str]] = {
     "velocity_limit": (False, 0.0, 100.0, "rad/s"),
     "timestep": (False, 0.0, 0.01, "s"),
 }
+#: The parameters an override may set.
 PARAMETERS = tuple(_RANGES)
 
 
@@ -164,6 +166,8 @@ def get_embodiment(name: str = "default", overrides: Mapping[str, Any] | None = 
 
 def _coerce(key: str, value: Any) -> Pair | float:
     incl, lo, hi, unit = _RANGES[key]
+    if isinstance(value, str) and "," in value:  # the CLI's "20,10"
+        value = [v.strip() for v in value.split(",")]
     if key == "timestep":
         vals = [value]
     elif isinstance(value, str | bytes) or not isinstance(value, Iterable):
