@@ -3,7 +3,7 @@
 # importing registers; the order is the listing order: the baseline, then the paper's
 # participants, then the two extra references
 from armbench.methods import linear  # noqa: F401, I001
-from armbench.methods import dmp, promp, tpgmm, clfdm, nivf, seds, gmr  # noqa: F401, I001
+from armbench.methods import dmp, promp, tpgmm, clfdm, nivf, seds, gmr  # noqa: F401
 from armbench.methods.base import (
     Method,
     MethodLike,

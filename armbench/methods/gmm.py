@@ -10,9 +10,12 @@ Khansari-Zadeh & Billard, IEEE T-RO 27(5), 2011):
   ``A_k = Σ_OI,k Σ_II,k⁻¹``, ``b_k = μ_O,k − A_k μ_I,k`` and the responsibilities
   ``h_k(x) = π_k N(x; μ_I,k, Σ_II,k) / Σ_j π_j N(x; μ_I,j, Σ_II,j)``.
 
+The last section holds what the three methods share beyond the mixture: their training samples,
+the mixture of the velocity field, and the default near-target convergence rate.
+
 Every query-side computation here is elementwise over the batch of queries (no BLAS call whose
-blocking depends on the batch size), so a batch of queries gives bit-for-bit the values of the
-same queries asked one at a time.
+blocking depends on the batch size), so a batch of queries gives the values of the same queries
+asked one at a time, to the bit.
 """
 
 from __future__ import annotations
@@ -21,15 +24,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armbench.data import Shape
 from armbench.errors import ConfigError
 
 __all__ = [
+    "ARRIVAL_DISTANCE",
     "GMM",
     "Regressor",
     "fit_gmm",
+    "fit_velocity_gmm",
     "kmeans_pp",
     "log_gaussian",
+    "near_target_rate",
     "responsibilities",
+    "training_data",
 ]
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
@@ -266,11 +274,11 @@ class Regressor:
 
 
 # --------------------------------------------------------------------------- shared by the methods
-def training_data(shape, subsample: int) -> tuple[np.ndarray, np.ndarray]:
+def training_data(shape: Shape, subsample: int) -> tuple[np.ndarray, np.ndarray]:
     """The demonstrations' samples relative to the target, every ``subsample``-th one.
 
     Args:
-        shape: the shape (a :class:`armbench.data.Shape`).
+        shape: the shape.
         subsample: keep every this many samples of each demonstration (and its last one).
 
     Returns:
@@ -292,24 +300,24 @@ def training_data(shape, subsample: int) -> tuple[np.ndarray, np.ndarray]:
 ARRIVAL_DISTANCE = 0.5
 
 
-def near_target_rate(shape, radius: float) -> float:
-    """The default near-target convergence rate of SEDS and CLF-DM [1/s].
+def near_target_rate(shape: Shape, radius: float) -> float:
+    """The default near-target convergence rate ``c₀`` of SEDS and CLF-DM [1/s].
 
-    Both methods add a guaranteed exponential decay ``‖e(t)‖ ∝ exp(−c t)`` within ``radius`` of
-    the target, because a velocity field learned from demonstrations that slow down as they arrive
-    can approach the target arbitrarily slowly. The rate covers the last ``radius`` down to
-    :data:`ARRIVAL_DISTANCE` within the shortest demonstration's duration ``T_min``, counting the
-    Gaussian fall-off ``exp(−½)`` of the term at ``radius``:
-    ``c = ln(radius / 0.5 mm) / (exp(−½) T_min)``. The approach to ``radius`` follows the
-    demonstrations (about one duration), so the end rule is met well inside the benchmark's limit
-    of three times the reference demonstration's duration (SPEC §4.3).
+    Both methods add a guaranteed exponential decay at the rate ``c₀ exp(−‖e‖²/2r₀²)`` (of ``‖e‖``
+    for SEDS, of ``√V`` for CLF-DM), because a field fitted to demonstrations that slow down as
+    they arrive can approach the target arbitrarily slowly. The default covers the last ``r₀``
+    down to :data:`ARRIVAL_DISTANCE` within the shortest demonstration's duration ``T_min``,
+    counting the fall-off ``exp(−½)`` at ``r₀``: ``c₀ = ln(r₀ / 0.5 mm) / (exp(−½) T_min)``. The
+    approach to ``r₀`` follows the demonstrations (about one duration), so the end rule is met
+    inside the benchmark's limit of three times the reference demonstration's duration (SPEC §4.3).
 
     Args:
         shape: the shape.
         radius: ``r₀`` [mm].
     """
     t_min = min(d.duration for d in shape.demos)
-    return float(np.log(max(radius, 2 * ARRIVAL_DISTANCE) / ARRIVAL_DISTANCE) / (np.exp(-0.5) * t_min))
+    ratio = max(radius, 2 * ARRIVAL_DISTANCE) / ARRIVAL_DISTANCE
+    return float(np.log(ratio) / (np.exp(-0.5) * t_min))
 
 
 def fit_velocity_gmm(
