@@ -18,7 +18,6 @@ from __future__ import annotations
 import importlib
 import inspect
 import json
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar, Protocol, runtime_checkable
@@ -151,8 +150,9 @@ def load_method(path: str | Path) -> Method:
             files = {k: npz[k] for k in npz.files}
     except FileNotFoundError:
         raise MethodError(f"{path}: no such trained-module file") from None
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise MethodError(f"{path}: not a readable trained-module file ({exc})") from None
+    except Exception as exc:  # numpy and zipfile raise many kinds on a damaged file
+        raise MethodError(f"{path}: not a readable trained-module file "
+                          f"({type(exc).__name__}: {exc})") from None
     try:
         meta = json.loads(files.pop("__meta__").tobytes().decode())
         fmt, name, params = meta["format"], meta["method"], meta["params"]
