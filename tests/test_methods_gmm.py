@@ -246,8 +246,11 @@ def test_clfdm_energy_decreases_at_least_by_rho(name):
     assert np.all(V > 0) and energy(np.zeros((1, 2)), m.P0, m.P, m.mu)[0] == 0.0
     v = m.velocity(e, np.zeros_like(e), 0.0)
     dV = np.sum(energy_gradient(e, m.P0, m.P, m.mu) * v, axis=1)
-    rho = m.rho0_ * (1 - np.exp(-m.kappa0_ * np.sum(e * e, axis=1)))
+    # V̇ ≤ −ρ(e), and ρ(e) ≥ 2εV(e): V decays at least as exp(−2εt) everywhere
+    rho = m.margin(e)
     assert np.all(dV <= -rho + 1e-9 * np.abs(dV).max())
+    assert np.all(rho >= 2 * m.min_rate * V * (1 - 1e-9))
+    assert np.all(rho >= m.rho0_ * (1 - np.exp(-m.kappa0_ * np.sum(e * e, axis=1))))
 
 
 @pytest.mark.parametrize("method", STABLE)

@@ -126,7 +126,7 @@ class CLFDM(Method):
         rest_weight: float = 0.03,
         rho0: float | None = None,
         kappa0: float | None = None,
-        min_rate: float = 0.1,
+        min_rate: float = 0.3,
         target_rate: float | None = None,
         target_radius: float | None = None,
         max_iter: int = 500,

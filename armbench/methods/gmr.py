@@ -6,6 +6,11 @@ from). Symbols: ``K`` components, priors ``π_k``, means ``μ_k``, covariances `
 
 There is no stability guarantee: spurious attractors, a non-zero velocity at the target and
 divergence far from the data are expected. That is what makes it the contrast to SEDS and CLF-DM.
+One choice of ours: the target enters the data as a rest point (``rest_weight``, see
+:func:`armbench.methods.gmm.fit_velocity_gmm`), because the demonstrations' final rest is a single
+sample each and without it the regression carries the approach velocity through the target (on
+LASA, textbook GMR then beats the straight line on 21–24 shapes of 30, with it on 26–29 depending
+on the seed). It changes the data, not the model: nothing is guaranteed.
 """
 
 from __future__ import annotations
@@ -53,12 +58,12 @@ class GMR(Method):
             raise ConfigError(f"subsample must be a positive integer, got {subsample}")
         if not reg >= 0:
             raise ConfigError(f"reg must be non-negative, got {reg}")
+        if not rest_weight >= 0:
+            raise ConfigError(f"rest_weight must be non-negative, got {rest_weight}")
         self.n_components = int(n_components)
         self.reg = float(reg)
         self.seed = int(seed)
         self.subsample = int(subsample)
-        if not rest_weight >= 0:
-            raise ConfigError(f"rest_weight must be non-negative, got {rest_weight}")
         self.rest_weight = float(rest_weight)
         self.priors = self.means = self.covs = None
         self._regressor: Regressor | None = None

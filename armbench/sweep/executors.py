@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import wait
 from typing import Any
 
-from armbench.errors import ConfigError
+from armbench.errors import ArmbenchError, ConfigError
 from armbench.sweep.plan import FitTask, TrialTask
 
 __all__ = ["DaskExecutor", "Limits", "LocalExecutor", "Supervisor", "make_executor"]
@@ -111,9 +111,17 @@ class Supervisor:
         child.close()
         self.conn = parent
         # wait for the child's imports, so that they do not count against a task's time limit
-        if not parent.poll(START_SECONDS) or parent.recv() != ("ready", None):
+        try:
+            ready = parent.poll(START_SECONDS) and parent.recv() == ("ready", None)
+        except (EOFError, OSError):
+            ready = False
+        if not ready:
+            code = self.proc.exitcode
             self._kill()
-            raise RuntimeError(f"an armbench worker process did not start in {START_SECONDS} s")
+            raise ArmbenchError(
+                f"an armbench worker process did not start (exit code {code}); when a script "
+                "calls armbench.sweep, guard it with `if __name__ == \"__main__\":` (worker "
+                "processes import the main module)")
 
     def _kill(self) -> None:
         if self.proc is not None:
