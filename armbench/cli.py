@@ -373,7 +373,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                              "cores)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="run on a Dask scheduler at ADDRESS, or `local` for a LocalCluster")
-    p.add_argument("--batch-size", type=int, default=64, help="motions per lockstep batch")
+    p.add_argument("--batch-size", type=int, default=128, help="motions per lockstep batch "
+                   "(default: %(default)s; results do not depend on it)")
     p.add_argument("--modules", default=None, help="reuse trained modules from this folder")
     p.add_argument("--save-trajectories", action="store_true",
                    help="store every realized trajectory in the run directory")

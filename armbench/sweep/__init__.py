@@ -121,7 +121,7 @@ def sweep(
     out: str | Path = "runs/default",
     workers: int | None = None,
     dask: str | None = None,
-    batch_size: int = 64,
+    batch_size: int = 128,
     data: str | Path | None = None,
     hyper: dict[str, dict[str, Any]] | None = None,
     overrides: dict[str, Any] | None = None,
