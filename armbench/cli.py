@@ -142,24 +142,22 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def summary_table(df: Any) -> Any:
-    """Medians of the main measures per method × scenario, with counts of failures."""
-    import pandas as pd
+#: The measures of the console summary.
+SUMMARY_MEASURES = ("reached", "path_rmse", "target_error", "speed_r2", "duration_error", "jerk",
+                    "compute_ms")
 
-    g = df.groupby(["method", "scenario"], sort=False)
-    out = pd.DataFrame({
-        "trials": g.size(),
-        "failed": g["status"].apply(lambda s: int((s == "failed").sum())),
-        "timed_out": g["status"].apply(lambda s: int((s == "timed_out").sum())),
-        "reached": g["reached"].mean(),
-        "path_rmse": g["path_rmse"].median(),
-        "target_error": g["target_error"].median(),
-        "speed_r2": g["speed_r2"].median(),
-        "duration_error": g["duration_error"].median(),
-        "jerk": g["jerk"].median(),
-        "compute_ms": g["compute_ms"].median(),
-    })
-    return out
+
+def summary_table(df: Any) -> Any:
+    """:func:`armbench.stats.summary` of :data:`SUMMARY_MEASURES`, by method × scenario.
+
+    The set-up columns (simulator, embodiment, IK) lead the index only where they vary.
+    """
+    from armbench import stats
+
+    table = stats.summary(df, [k for k in SUMMARY_MEASURES if k in df.columns])
+    setup = [c for c in stats.CONFIG_COLUMNS if table[c].nunique() > 1]
+    return table.drop(columns=[c for c in stats.CONFIG_COLUMNS if c not in setup]).set_index(
+        [*setup, "method", "scenario"])
 
 
 def _limits(args: argparse.Namespace) -> Any:
@@ -373,8 +371,11 @@ def build_parser() -> argparse.ArgumentParser:
                                                              "cores)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="run on a Dask scheduler at ADDRESS, or `local` for a LocalCluster")
-    p.add_argument("--batch-size", type=int, default=128, help="motions per lockstep batch "
-                   "(default: %(default)s; results do not depend on it)")
+    from armbench.sweep.plan import DEFAULT_BATCH_SIZE
+
+    p.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE,
+                   help="motions per lockstep batch (default: %(default)s; results do not depend "
+                   "on it)")
     p.add_argument("--modules", default=None, help="reuse trained modules from this folder")
     p.add_argument("--save-trajectories", action="store_true",
                    help="store every realized trajectory in the run directory")

@@ -480,15 +480,20 @@ def parse_weights(text: str) -> dict[str, float]:
 def summary(df: pd.DataFrame, measures: Iterable[str] | None = None) -> pd.DataFrame:
     """Medians of the raw measures per configuration × scenario × method, with trial counts.
 
+    The ``reached`` measure (a 0/1 flag) is summarized by its mean instead: the share of the
+    trials that ended within 1 mm of the target, failed trials counted as not reached.
+
     Returns:
         :data:`CONFIG_COLUMNS`, ``scenario``, ``method``, ``trials``, ``failed``, ``timed_out``,
         then the median of each measure over the trials that have it (failed trials have none).
     """
     keys = measure_keys(df, measures)
     d = _prepared(df)
+    if "reached" in keys:
+        d["reached"] = d["reached"].fillna(0.0)
     g = d.groupby([*_CELL, "method"], sort=False, dropna=False)
     out = g.agg(trials=("status", "size"),
                 failed=("status", lambda s: int(s.eq("failed").sum())),
                 timed_out=("status", lambda s: int(s.eq("timed_out").sum())))
-    med = g[keys].median(numeric_only=True)
-    return out.join(med).reset_index()
+    values = [g[k].mean() if k == "reached" else g[k].median() for k in keys]
+    return out.join(pd.concat(values, axis=1) if values else None).reset_index()

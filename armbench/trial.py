@@ -20,7 +20,7 @@ import pandas as pd
 
 from armbench.data import Dataset, Shape, Trajectory, load_dataset
 from armbench.errors import ConfigError, resolve_names
-from armbench.measures import MEASURES, evaluate, powerlaw_reference
+from armbench.measures import MEASURES, evaluate_many, powerlaw_reference
 from armbench.methods.base import list_methods, make_method, method_name
 from armbench.scenarios import PROTOCOL_VERSION, TrialParams, draw_params, list_scenarios
 from armbench.sim import Outcome, Simulator, get_simulator, setup_trial
@@ -134,18 +134,23 @@ def _reference(shape: Shape) -> Any:
     return _REFERENCES[fp]
 
 
-def _measure(shape: Shape, params: TrialParams, outcome: Outcome) -> dict[str, float]:
-    if outcome.status == "failed" or outcome.trajectory is None:
-        return {k: math.nan for k in MEASURES}
-    demo = shape.demos[params.demo]
-    return evaluate(
-        demo,
-        outcome.trajectory,
-        target=outcome.final_target,
-        excluded=params.interval,
-        call_ms=outcome.call_ms,
-        reference=_reference(shape),
+def _measure(shape: Shape, params: Sequence[TrialParams], outcomes: Sequence[Outcome]
+             ) -> list[dict[str, float]]:
+    """The measures of a batch of trials (NaN for the failed ones), one :func:`evaluate_many`."""
+    measured = [k for k, o in enumerate(outcomes)
+                if o.status != "failed" and o.trajectory is not None]
+    rows = evaluate_many(
+        [shape.demos[params[k].demo] for k in measured],
+        [outcomes[k].trajectory for k in measured],  # type: ignore[misc]
+        _reference(shape),
+        targets=[outcomes[k].final_target for k in measured],
+        excluded=[params[k].interval for k in measured],
+        call_ms=[outcomes[k].call_ms for k in measured],
     )
+    out = [{k: math.nan for k in MEASURES} for _ in outcomes]
+    for k, row in zip(measured, rows, strict=True):
+        out[k] = row
+    return out
 
 
 def fit_method(method: Any, shape: Shape, **hyper: Any) -> tuple[Any, str, float]:
@@ -196,14 +201,14 @@ def run_batch(
     else:
         outcomes = simulator.simulate(method, shape, setups)
     results = []
-    for p, o in zip(params, outcomes, strict=True):
+    for p, o, measures in zip(params, outcomes, _measure(shape, params, outcomes), strict=True):
         key = TrialKey(
             name, shape.name, p.scenario, p.index, cfg["sim"], cfg.get("embodiment", ""),
             cfg.get("ik", ""), seed,
         )
         results.append(
             TrialResult(key, o.status, o.reason, p.as_dict(), o.trajectory,
-                        _measure(shape, p, o), o.target_path, o.events, fingerprint)
+                        measures, o.target_path, o.events, fingerprint)
         )
     return results
 

@@ -11,7 +11,11 @@ there are workers, and the ratio of the sweep's time to it.
 Usage::
 
     python benchmarks/throughput.py [--shapes Angle,Sine,GShape,Multi_Models_2] [--trials 20]
-                                    [--workers 2] [--mink-trials 2]
+                                    [--workers 2 | --workers 1,2] [--mink-trials 2]
+
+With several worker counts it also prints how much faster the sweep is with more workers, beside
+how much faster the floor itself gets with as many threads: on a machine whose cores do not
+scale perfectly (a shared host), that is the ceiling of the sweep's own speed-up.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from mujoco import rollout
 from armbench import load_dataset, sweep
 from armbench.sim.arm import MIN_SUBSTEPS, ArmSimulator
 from armbench.sim.workspace import to_table
+from armbench.sweep.plan import DEFAULT_BATCH_SIZE
 from armbench.sweep.store import Store
 
 
@@ -61,35 +66,54 @@ def floor_seconds(steps: int, threads: int, batch: int = 64) -> float:
     return (time.perf_counter() - tic) * steps / (nbatch * nstep)
 
 
+def _sweep_seconds(sim: str, ik: str, trials: int, workers: int, args: argparse.Namespace
+                   ) -> tuple[float, object]:
+    """Wall time of the trial phase of a fresh sweep, and its rows."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        df = sweep(methods="linear", shapes=args.shapes, trials=trials, sim=sim, ik=ik, out=out,
+                   workers=workers, batch_size=args.batch_size, progress=False)
+        with Store(out) as store:
+            return float(store.get_meta("last_elapsed_s")), df
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shapes", default="Angle,Sine,GShape,Multi_Models_2")
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--mink-trials", type=int, default=2)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--batch-size", type=int, default=64)
+    ap.add_argument("--workers", default="2",
+                    help="worker processes; several (e.g. 1,2) also print the speed-up over the "
+                         "first, beside the floor's own")
+    ap.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE)
     args = ap.parse_args()
+    workers = [int(w) for w in str(args.workers).split(",")]
     ds = load_dataset()
     timestep = ArmSimulator().embodiment.timestep
-    print(f"linear, shapes {args.shapes}, all 5 scenarios, {args.workers} workers, "
-          f"batch {args.batch_size}")
-    print(f"{'simulator':<14}{'trials':>8}{'trials/s':>10}{'steps/s':>12}{'floor s':>9}"
-          f"{'sweep s':>9}{'ratio':>7}")
+    print(f"linear, shapes {args.shapes}, all 5 scenarios, batch {args.batch_size}")
+    print(f"{'simulator':<14}{'workers':>8}{'trials':>8}{'trials/s':>10}{'steps/s':>12}"
+          f"{'floor s':>9}{'sweep s':>9}{'ratio':>7}")
     for label, sim, ik, trials in (("kinematic", "kinematic", "dls", args.trials),
                                    ("arm dls", "arm", "dls", args.trials),
                                    ("arm mink", "arm", "mink", args.mink_trials)):
-        with tempfile.TemporaryDirectory() as tmp:
-            out = Path(tmp) / "run"
-            df = sweep(methods="linear", shapes=args.shapes, trials=trials, sim=sim, ik=ik,
-                       out=out, workers=args.workers, batch_size=args.batch_size, progress=False)
-            with Store(out) as store:
-                wall = float(store.get_meta("last_elapsed_s"))
-        steps = int(df["n_steps"].sum())
-        line = (f"{label:<14}{len(df):>8}{len(df) / wall:>10.1f}{steps / wall:>12.0f}")
-        if sim == "arm":
-            fl = floor_seconds(_physics_steps(df, ds, timestep), args.workers)
-            line += f"{fl:>9.2f}{wall:>9.2f}{wall / fl:>7.2f}"
-        print(line, flush=True)
+        times: list[tuple[int, float, float]] = []
+        for w in workers:
+            wall, df = _sweep_seconds(sim, ik, trials, w, args)
+            steps = int(df["n_steps"].sum())
+            line = (f"{label:<14}{w:>8}{len(df):>8}{len(df) / wall:>10.1f}"
+                    f"{steps / wall:>12.0f}")
+            fl = math.nan
+            if sim == "arm":
+                fl = floor_seconds(_physics_steps(df, ds, timestep), w)
+                line += f"{fl:>9.2f}{wall:>9.2f}{wall / fl:>7.2f}"
+            print(line, flush=True)
+            times.append((w, wall, fl))
+        for w, wall, fl in times[1:]:
+            w0, wall0, fl0 = times[0]
+            line = f"{'':<14}{w} workers vs {w0}: sweep {wall0 / wall:.2f}x faster"
+            if sim == "arm":
+                line += f", the floor itself {fl0 / fl:.2f}x"
+            print(line, flush=True)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ from armbench.methods import make_method
 from armbench.scenarios import PUSH_DURATION, draw_params
 from armbench.sim import get_simulator
 from armbench.sim.arm import ArmSimulator, servo_damping
-from armbench.sim.base import setup_trial
+from armbench.sim.base import TargetSchedule, setup_trial
 from armbench.sim.ik import site_jacobian
 from armbench.sim.kinematic import KinematicSimulator
 from armbench.sim.workspace import SCALE, to_lasa, to_table
@@ -215,12 +215,13 @@ def test_moving_target_moves_the_mocap_along_the_drawn_path(arm, lasa):
     # the mocap body in the physics follows it, step by step
     state = arm._begin(shape, [s])
     target, active = s.target[None].copy(), np.ones(1, bool)
+    schedule = TargetSchedule.of([s])
     mocap = arm.model.body("target").mocapid[0]
     for n in range(int((p.t_p + p.duration) / shape.dt) + 5):
         x, _ = arm._observe(state)
         arm._advance(state, -(x - target), n * shape.dt, active, target)
         assert np.allclose(to_lasa(state.mocap[0, mocap]), target[0], atol=1e-9)
-        target = target + shape.dt * arm._target_velocity(state, [s], n * shape.dt)
+        target = target + shape.dt * schedule.velocity_at(n * shape.dt)
     assert np.linalg.norm(target[0] - s.target) > 0.5 * abs(p.speed) * p.duration
 
 

@@ -1,7 +1,8 @@
 """The measures of the benchmark: the ten of the paper, the power law, and the literature's extras.
 
 SPEC §6. Every measure is one pure function ``fn(demo, repro, **context) -> float`` named by its
-key in :data:`MEASURES`; :func:`evaluate` computes them all for one trial::
+key in :data:`MEASURES`; :func:`evaluate` computes them all for one trial, and
+:func:`evaluate_many` for a batch of trials of one shape::
 
     from armbench.measures import evaluate, powerlaw_reference
 
@@ -26,6 +27,7 @@ from armbench.measures.core import (
     compute_ms,
     duration_error,
     evaluate,
+    evaluate_many,
     jerk,
     path_rmse,
     power_law,
@@ -45,6 +47,7 @@ from armbench.measures.literature import (
     frechet,
     frechet_distance,
     path_distances,
+    path_distances_many,
     reached,
     swept_area,
 )
@@ -74,11 +77,13 @@ __all__ = [
     "dtw_distance",
     "duration_error",
     "evaluate",
+    "evaluate_many",
     "frechet",
     "frechet_distance",
     "jerk",
     "lowpass",
     "path_distances",
+    "path_distances_many",
     "path_rmse",
     "power_law",
     "powerlaw_reference",

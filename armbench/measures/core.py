@@ -36,6 +36,7 @@ __all__ = [
     "compute_ms",
     "duration_error",
     "evaluate",
+    "evaluate_many",
     "jerk",
     "path_rmse",
     "power_law",
@@ -405,33 +406,85 @@ def evaluate(
     Returns:
         ``{key: value}`` in the order of :data:`MEASURES`.
     """
+    if reference is None:
+        reference = powerlaw_reference([demo] if demos is None else demos)
+    return evaluate_many([demo], [repro], reference, targets=[target], excluded=[excluded],
+                         call_ms=[call_ms])[0]
+
+
+def evaluate_many(
+    demos: Sequence[Trajectory],
+    repros: Sequence[Trajectory],
+    reference: PowerLawReference,
+    *,
+    targets: Sequence[np.ndarray | None] | None = None,
+    excluded: Sequence[tuple[float, float] | None] | None = None,
+    call_ms: Sequence[Sequence[float] | np.ndarray | None] | None = None,
+) -> list[dict[str, float]]:
+    """:func:`evaluate` for many trials of one shape at once (what a lockstep batch needs).
+
+    Trial ``k`` compares ``repros[k]`` with ``demos[k]`` in the context ``targets[k]``,
+    ``excluded[k]``, ``call_ms[k]`` (each sequence optional, as the keywords of :func:`evaluate`).
+    The values equal :func:`evaluate`'s; the demonstrations' resamplings are computed once per
+    distinct demonstration and the DTW/Fréchet programme runs once for all the trials
+    (:func:`~armbench.measures.literature.path_distances_many`).
+
+    Args:
+        demos: each trial's reference demonstration.
+        repros: each trial's realized trajectory.
+        reference: the shape's power-law ground truth (:func:`powerlaw_reference`).
+        targets: each trial's target [mm] (None: its demonstration's last point).
+        excluded: each trial's perturbation interval [s] (None: none).
+        call_ms: each trial's per-state ``velocity`` call times [ms].
+
+    Returns:
+        One ``{key: value}`` per trial, in the order of :data:`MEASURES`.
+    """
     # Imported here: the extras build on this module's resampling.
     from armbench.measures import literature
 
-    if reference is None:
-        reference = powerlaw_reference([demo] if demos is None else demos)
-    _, demo_pos, demo_vel = _time_samples(demo, M)
-    _, repro_pos, repro_vel = _time_samples(repro, M)
-    demo_s, repro_s = _arclength(demo.pos), _arclength(repro.pos)
-    dtw, frechet = literature.path_distances(
-        _at_arclength(*demo_s, literature.M_LITERATURE),
-        _at_arclength(*repro_s, literature.M_LITERATURE),
-    )
-    vel, acc, third = powerlaw.derivatives(repro.t, repro.pos, 3)
-    values = {
-        "path_rmse": _rmse(_at_arclength(*demo_s, M), _at_arclength(*repro_s, M)),
-        "target_error": target_error(demo, repro, target=target),
-        "velocity_rmse": _rmse(demo_vel, repro_vel),
-        "speed_r2": _r2(_speed(demo_vel), _speed(repro_vel)),
-        "target_velocity": target_velocity(demo, repro),
-        "duration_error": duration_error(demo, repro),
-        "trajectory_r2": _r2(demo_pos, repro_pos),
-        "power_law": reference.relative_change(powerlaw.scores_from_derivatives(repro.t, vel, acc)),
-        "jerk": _jerk_rms(repro.t, third, excluded),
-        "compute_ms": compute_ms(demo, repro, call_ms=call_ms),
-        "dtw": dtw,
-        "frechet": frechet,
-        "swept_area": literature.area_between(demo_pos, repro_pos),
-        "reached": literature.reached(demo, repro, target=target),
-    }
-    return {key: values[key] for key in MEASURES}
+    n = len(repros)
+    if len(demos) != n:
+        raise ValueError(f"{len(demos)} demonstrations for {n} reproductions")
+    targets = [None] * n if targets is None else targets
+    excluded = [None] * n if excluded is None else excluded
+    call_ms = [None] * n if call_ms is None else call_ms
+    demo_cache: dict[int, tuple[np.ndarray, ...]] = {}
+
+    def demo_samples(demo: Trajectory) -> tuple[np.ndarray, ...]:
+        if id(demo) not in demo_cache:
+            _, pos, vel = _time_samples(demo, M)
+            s = _arclength(demo.pos)
+            demo_cache[id(demo)] = (pos, vel, _speed(vel), _at_arclength(*s, M),
+                                    _at_arclength(*s, literature.M_LITERATURE))
+        return demo_cache[id(demo)]
+
+    rows, paths_a, paths_b = [], [], []
+    for demo, repro, target, interval, ms in zip(demos, repros, targets, excluded, call_ms,
+                                                 strict=True):
+        demo_pos, demo_vel, demo_speed, demo_path, demo_path_lit = demo_samples(demo)
+        _, repro_pos, repro_vel = _time_samples(repro, M)
+        repro_s = _arclength(repro.pos)
+        paths_a.append(demo_path_lit)
+        paths_b.append(_at_arclength(*repro_s, literature.M_LITERATURE))
+        vel, acc, third = powerlaw.derivatives(repro.t, repro.pos, 3)
+        rows.append({
+            "path_rmse": _rmse(demo_path, _at_arclength(*repro_s, M)),
+            "target_error": target_error(demo, repro, target=target),
+            "velocity_rmse": _rmse(demo_vel, repro_vel),
+            "speed_r2": _r2(demo_speed, _speed(repro_vel)),
+            "target_velocity": target_velocity(demo, repro),
+            "duration_error": duration_error(demo, repro),
+            "trajectory_r2": _r2(demo_pos, repro_pos),
+            "power_law": reference.relative_change(
+                powerlaw.scores_from_derivatives(repro.t, vel, acc)),
+            "jerk": _jerk_rms(repro.t, third, interval),
+            "compute_ms": compute_ms(demo, repro, call_ms=ms),
+            "swept_area": literature.area_between(demo_pos, repro_pos),
+            "reached": literature.reached(demo, repro, target=target),
+        })
+    if rows:
+        dtw, frechet = literature.path_distances_many(np.array(paths_a), np.array(paths_b))
+        for row, d, f in zip(rows, dtw, frechet, strict=True):
+            row["dtw"], row["frechet"] = float(d), float(f)
+    return [{key: row[key] for key in MEASURES} for row in rows]

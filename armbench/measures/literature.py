@@ -24,6 +24,7 @@ __all__ = [
     "frechet",
     "frechet_distance",
     "path_distances",
+    "path_distances_many",
     "reached",
     "swept_area",
 ]
@@ -32,23 +33,66 @@ __all__ = [
 M_LITERATURE = 100
 
 
+#: Paths per vectorized dynamic programme in :func:`path_distances_many` (bounds its memory).
+_CHUNK = 32
+
+
 def _skewed_costs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Euclidean costs ``‖a_i − b_j‖`` by anti-diagonal: ``out[d, i] = c[i, d − i]``, inf off the matrix.
+    """Euclidean costs ``‖a_i − b_j‖`` by anti-diagonal: ``out[d, k, i] = c_k[i, d − i]``, inf off the matrix.
 
     Args:
-        a: shape (n, 2); b: shape (m, 2).
+        a: shape (K, n, 2); b: shape (K, m, 2).
 
     Returns:
-        Shape (n + m − 1, n).
+        Shape (n + m − 1, K, n).
     """
-    n, m = len(a), len(b)
-    dx = a[:, None, 0] - b[None, :, 0]  # (n, m)
-    dy = a[:, None, 1] - b[None, :, 1]
-    # Row i of the cost matrix is written shifted right by i into an (n, n + m) array of inf: lay
+    K, n, m = a.shape[0], a.shape[1], b.shape[1]
+    dx = a[:, :, None, 0] - b[:, None, :, 0]  # (K, n, m)
+    dy = a[:, :, None, 1] - b[:, None, :, 1]
+    # Row i of each cost matrix is written shifted right by i into a (K, n, n + m) array of inf: lay
     # the rows out with a stride of n + m + 1, then read the buffer back with a stride of n + m.
-    flat = np.full(n * (n + m + 1), np.inf)
-    np.sqrt(dx * dx + dy * dy, out=flat.reshape(n, n + m + 1)[:, :m])
-    return flat[: n * (n + m)].reshape(n, n + m)[:, : n + m - 1].T.copy()
+    flat = np.full((K, n * (n + m + 1)), np.inf)
+    np.sqrt(dx * dx + dy * dy, out=flat.reshape(K, n, n + m + 1)[:, :, :m])
+    skewed = flat[:, : n * (n + m)].reshape(K, n, n + m)[:, :, : n + m - 1]  # (K, n, n+m-1)
+    return np.ascontiguousarray(skewed.transpose(2, 0, 1))
+
+
+def path_distances_many(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`path_distances` of K pairs of paths at once, one dynamic programme for all.
+
+    Args:
+        a: shape (K, n, 2) [mm]; b: shape (K, m, 2) [mm] (every path of ``a`` has ``n`` samples,
+            every path of ``b`` has ``m``).
+
+    Returns:
+        The DTW distances (K,) and the discrete Fréchet distances (K,) [mm].
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if (a.ndim != 3 or b.ndim != 3 or a.shape[0] != b.shape[0] or a.shape[2] != 2
+            or b.shape[2] != 2):
+        raise ValueError(f"expected paths of shapes (K, n, 2) and (K, m, 2), got {a.shape}, {b.shape}")
+    K, n, m = a.shape[0], a.shape[1], b.shape[1]
+    dtw, frechet = np.empty(K), np.empty(K)
+    for lo in range(0, K, _CHUNK):
+        hi = min(K, lo + _CHUNK)
+        costs = _skewed_costs(a[lo:hi], b[lo:hi])  # (n+m-1, k, n)
+        # table[d + 2, :, :, i + 1] holds anti-diagonal d, row i, for (dtw, frechet); the column
+        # i = −1 and the two rows before the first anti-diagonal are inf, but for the start (0, 0).
+        table = np.full((n + m + 1, 2, hi - lo, n + 1), np.inf)
+        table[0, :, :, 0] = 0.0
+        left, right = table[..., :-1], table[..., 1:]  # predecessors at row i − 1, and at row i
+        best = np.empty((2, hi - lo, n))
+        dtw_best, frechet_best = best
+        steps = zip(costs, left[:-2], left[1:-1], right[1:-1], right[2:, 0], right[2:, 1],
+                    strict=True)
+        for cost, before, prev, prev_same, dtw_row, frechet_row in steps:
+            np.minimum(before, prev, out=best)  # (i−1, j−1), (i−1, j)
+            np.minimum(best, prev_same, out=best)  # (i, j−1)
+            np.add(cost, dtw_best, out=dtw_row)
+            np.maximum(cost, frechet_best, out=frechet_row)
+        dtw[lo:hi] = table[-1, 0, :, n] / n
+        frechet[lo:hi] = table[-1, 1, :, n]
+    return dtw, frechet
 
 
 def path_distances(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
@@ -61,7 +105,7 @@ def path_distances(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
         frechet[i, j] = max(c[i, j], min3(frechet))    (bottleneck cost)
 
     from ``c[0, 0]`` at (0, 0). Each anti-diagonal depends only on the two before it, so each is
-    one vectorized step.
+    one vectorized step (over many pairs of paths at once in :func:`path_distances_many`).
 
     Args:
         a: shape (n, 2) [mm]; b: shape (m, 2) [mm].
@@ -70,22 +114,8 @@ def path_distances(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
         ``(dtw[n−1, m−1] / n, frechet[n−1, m−1])`` [mm]: :func:`dtw_distance` and
         :func:`frechet_distance`.
     """
-    n, m = len(a), len(b)
-    costs = _skewed_costs(a, b)  # (n+m-1, n)
-    # table[d + 2, :, i + 1] holds anti-diagonal d, row i, for (dtw, frechet); the column i = −1
-    # and the two rows before the first anti-diagonal are inf, but for the start (0, 0) of the path.
-    table = np.full((n + m + 1, 2, n + 1), np.inf)
-    table[0, :, 0] = 0.0
-    left, right = table[:, :, :-1], table[:, :, 1:]  # predecessors at row i − 1, and at row i
-    best = np.empty((2, n))
-    dtw_best, frechet_best = best
-    steps = zip(costs, left[:-2], left[1:-1], right[1:-1], right[2:, 0], right[2:, 1], strict=True)
-    for cost, before, prev, prev_same, dtw_row, frechet_row in steps:
-        np.minimum(before, prev, out=best)  # (i−1, j−1), (i−1, j)
-        np.minimum(best, prev_same, out=best)  # (i, j−1)
-        np.add(cost, dtw_best, out=dtw_row)
-        np.maximum(cost, frechet_best, out=frechet_row)
-    return float(table[-1, 0, n]) / n, float(table[-1, 1, n])
+    dtw, frechet = path_distances_many(np.asarray(a, float)[None], np.asarray(b, float)[None])
+    return float(dtw[0]), float(frechet[0])
 
 
 def dtw_distance(a: np.ndarray, b: np.ndarray) -> float:

@@ -26,9 +26,9 @@ Perturbations (SPEC §4.2, arm column):
   exactly ``F · T_p``. It enters as ``xfrc_applied`` at the forearm's centre of mass with the
   moment ``(p_tip − x_com) × F``, updated every control period.
 - ``continuous-push``: a constant ``F = D(q) · b·u`` over ``[t_p, t_p + τ_d)``, ``D`` at its start.
-- ``moving-target``: the ``target`` mocap body moves by ``Δt · b·u`` every control period of the
-  interval; the loop moves the target it gives the method by the same schedule
-  (:meth:`ArmSimulator._target_velocity`), and the mocap sits on it during every period.
+- ``moving-target``: the loop moves the target it gives the method by ``Δt · b·u`` every control
+  period of the interval (:class:`~armbench.sim.base.TargetSchedule`), and the ``target`` mocap
+  body sits on it during every period.
 
 Events (``Outcome.events``): each ``push`` and ``continuous-push`` trial runs beside its unpushed
 twin (the same trial without the force) in the same lockstep batch — pushed trials with the same
@@ -52,7 +52,14 @@ from mujoco.batch import Batch
 
 from armbench.data import Shape
 from armbench.errors import ConfigError
-from armbench.sim.base import END_DISTANCE, END_SPEED, Outcome, Simulator, TrialSetup
+from armbench.sim.base import (
+    END_DISTANCE,
+    END_SPEED,
+    Outcome,
+    Simulator,
+    TargetSchedule,
+    TrialSetup,
+)
 from armbench.sim.embodiment import load_embodiment
 from armbench.sim.ik import IKSolver, make_ik, site_jacobian
 from armbench.sim.workspace import (
@@ -119,15 +126,14 @@ class _State:
     force_gain: np.ndarray  # (K, 2) [m/s]: F = D · force_gain once the force starts
     force: np.ndarray  # (K, 2) [N], set when the force starts
     force_started: np.ndarray  # (K,) bool
-    # the target mocap, mirrored in LASA mm
-    target_mm: np.ndarray  # (K, 2)
-    target_from: np.ndarray  # (K,) [s]
-    target_to: np.ndarray  # (K,) [s]
-    target_vel: np.ndarray  # (K, 2) [mm/s]
+    # the target mocap follows the loop's target
+    schedule: TargetSchedule
     target_error: np.ndarray  # (K,) max |mocap − the loop's target| [mm]
     pushed: bool = False  # some trial has a push force
     moving: bool = False  # some trial has a moving target
+    force_window: tuple[float, float] = (math.inf, -math.inf)  # earliest start, latest end [s]
     xfrc_dirty: bool = False  # a force was applied in the last period
+    target_dirty: bool = False  # the target moved in the last period
 
 
 class ArmSimulator(Simulator):
@@ -172,7 +178,9 @@ class ArmSimulator(Simulator):
         self._tipvel = slice(adr["pen_tip_vel"], adr["pen_tip_vel"] + 3)
         self._elbow = slice(adr["elbow_pos"], adr["elbow_pos"] + 3)
         self._shoulder = slice(adr["shoulder_pos"], adr["shoulder_pos"] + 3)
-        self._q = [adr["shoulder_q"], adr["elbow_q"]]
+        self._q = slice(adr["shoulder_q"], adr["shoulder_q"] + 2)
+        if adr["elbow_q"] != adr["shoulder_q"] + 1:
+            raise ConfigError("the arm model must list the elbow_q sensor right after shoulder_q")
         self._nested = False
 
     def config(self) -> dict[str, Any]:
@@ -254,10 +262,7 @@ class ArmSimulator(Simulator):
             force_gain=np.zeros((K, 2)),
             force=np.zeros((K, 2)),
             force_started=np.zeros(K, bool),
-            target_mm=target.copy(),
-            target_from=inf.copy(),
-            target_to=-inf.copy(),
-            target_vel=np.zeros((K, 2)),
+            schedule=TargetSchedule.of(setups),
             target_error=np.zeros(K),
         )
         for k, s in enumerate(setups):
@@ -268,11 +273,9 @@ class ArmSimulator(Simulator):
             elif p.scenario == "continuous-push":
                 state.force_from[k], state.force_to[k] = p.t_p, p.t_p + p.duration
                 state.force_gain[k] = SCALE * p.push_velocity
-            elif p.scenario == "moving-target":
-                state.target_from[k], state.target_to[k] = p.interval  # type: ignore[misc]
-                state.target_vel[k] = p.push_velocity
         state.pushed = bool(np.isfinite(state.force_from).any())
-        state.moving = bool(np.isfinite(state.target_from).any())
+        state.moving = bool(np.isfinite(state.schedule.move_from).any())
+        state.force_window = (float(state.force_from.min()), float(state.force_to.max()))
         return state
 
     def _observe(self, state: _State) -> tuple[np.ndarray, np.ndarray]:
@@ -282,63 +285,53 @@ class ArmSimulator(Simulator):
     def _advance(
         self, state: _State, v: np.ndarray, t: float, active: np.ndarray, target: np.ndarray
     ) -> None:
-        if active.all():
-            ids, sel = None, slice(None)
-        else:
-            ids = np.flatnonzero(active).astype(np.int32)
-            if ids.size == 0:
-                return
-            sel = ids
-        dt = state.dt
-        sd = state.sensordata[sel]
+        # Everything but the physics is computed for the whole batch: it is elementwise over the
+        # arms, so an ended arm (not stepped, its commands never used) changes nothing for the
+        # others, and whole-array operations are cheaper than gathering the active arms.
+        ids = None if active.all() else np.flatnonzero(active).astype(np.int32)
+        if ids is not None and ids.size == 0:
+            return
+        dt, sd = state.dt, state.sensordata
         tip = sd[:, self._tip]
         jac = site_jacobian(sd[:, self._shoulder], sd[:, self._elbow], tip)
-        state.ctrl[sel] = self.ik.solve(sd[:, self._q], jac, SCALE * v[sel], dt)
+        state.ctrl[:] = self.ik.solve(sd[:, self._q], jac, SCALE * v, dt)
         if state.pushed:
-            self._push(state, sel, t, tip, jac)
-        if state.moving:
-            # the target mocap sits where the loop's target is during this period
-            err = np.abs(state.target_mm[sel] - target[sel]).max(axis=1)
-            state.target_error[sel] = np.maximum(state.target_error[sel], err)
-            state.mocap[sel, self._target, :2] = to_table(state.target_mm[sel])
+            self._push(state, t, tip, jac, active)
+        if state.target_dirty:  # the loop moved the target in the last period: the mocap follows
+            mocap = state.mocap[:, self._target]
+            mocap[:, :2] = to_table(target)
+            err = np.abs(to_lasa(mocap) - target).max(axis=1) * active
+            np.maximum(state.target_error, err, out=state.target_error)
+        state.target_dirty = state.moving and state.schedule.moves_at(t)
         state.batch.step(ids=ids, nstep=state.nsub, stage=_VEL)
-        if state.moving:
-            on = (state.target_from[sel] <= t) & (t < state.target_to[sel])
-            state.target_mm[sel] += dt * state.target_vel[sel] * on[:, None]
 
-    def _push(self, state: _State, sel: Any, t: float, tip: np.ndarray, jac: np.ndarray) -> None:
+    def _push(self, state: _State, t: float, tip: np.ndarray, jac: np.ndarray,
+              active: np.ndarray) -> None:
         """Set the perturbation forces for the period from ``t`` (the period's mean force)."""
         dt = state.dt
-        t0, t1 = state.force_from[sel], state.force_to[sel]
-        frac = np.clip(np.minimum(t + dt, t1) - np.maximum(t, t0), 0.0, None) / dt  # (n,)
-        on = frac > 0
-        if not (on.any() or state.xfrc_dirty):
+        # a force acts on some arm in this period only inside the batch's window of forces
+        if not (state.force_window[0] < t + dt and t < state.force_window[1]):
+            if state.xfrc_dirty:  # the last period had a force: clear it
+                state.xfrc[:, self._forearm] = 0.0
+                state.xfrc_dirty = False
             return
-        starting = on & ~state.force_started[sel]
+        t0, t1 = state.force_from, state.force_to
+        frac = np.clip(np.minimum(t + dt, t1) - np.maximum(t, t0), 0.0, None) / dt  # (K,)
+        on = frac > 0
+        starting = on & ~state.force_started & active
         if starting.any():
-            k = np.arange(state.force.shape[0])[sel][starting]
             D = servo_damping(self._kv, jac[starting])
-            g = state.force_gain[k]
-            state.force[k] = D[:, :, 0] * g[:, :1] + D[:, :, 1] * g[:, 1:]
-            state.force_started[k] = True
-        f = state.force[sel] * frac[:, None]  # (n, 2) [N]
-        r = tip - state.xipos[sel, self._forearm]  # lever from the forearm's CoM (n, 3)
-        w = np.zeros((f.shape[0], 6))
+            g = state.force_gain[starting]
+            state.force[starting] = D[:, :, 0] * g[:, :1] + D[:, :, 1] * g[:, 1:]
+            state.force_started[starting] = True
+        f = state.force * frac[:, None]  # (K, 2) [N]
+        r = tip - state.xipos[:, self._forearm]  # lever from the forearm's CoM (K, 3)
+        w = state.xfrc[:, self._forearm]  # (K, 6), live
         w[:, :2] = f
         w[:, 3] = -r[:, 2] * f[:, 1]  # r × (fx, fy, 0)
         w[:, 4] = r[:, 2] * f[:, 0]
         w[:, 5] = r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]
-        state.xfrc[sel, self._forearm] = w
-        state.xfrc_dirty = bool(on.any())
-
-    def _target_velocity(self, state: _State, setups: Sequence[TrialSetup], t: float) -> np.ndarray:
-        """The target mocap's velocity in the period from ``t`` [mm/s], (K, 2).
-
-        The base loop's rule (``b·u`` while ``t_p ≤ t < t_p + τ_d``), vectorized: the loop moves
-        the target it gives the method with the same schedule as the mocap body.
-        """
-        on = (state.target_from <= t) & (t < state.target_to)
-        return state.target_vel * on[:, None]
+        state.xfrc_dirty = True
 
     def _finish(self, state: _State, k: int, setup: TrialSetup) -> dict[str, Any]:
         scenario = setup.params.scenario

@@ -18,6 +18,7 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -32,6 +33,7 @@ __all__ = [
     "TIME_LIMIT_FACTOR",
     "Outcome",
     "Simulator",
+    "TargetSchedule",
     "TrialSetup",
     "setup_trial",
 ]
@@ -152,14 +154,6 @@ class Simulator(ABC):
         """Per-trial events for motion ``k`` once the batch is done."""
         return {}
 
-    def _target_velocity(self, state: Any, setups: Sequence[TrialSetup], t: float) -> np.ndarray:
-        """How fast each target moves during the control period from ``t`` [mm/s], (K, 2).
-
-        ``b·u`` while ``t_p ≤ t < t_p + τ_d`` for ``moving-target`` trials (SPEC §4.2), else 0.
-        """
-        move_from, move_to, move_vel = self._schedule
-        return move_vel * ((move_from <= t) & (t < move_to))[:, None]
-
     # ---------------------------------------------------------------- the loop
     def simulate(self, method: Any, shape: Shape, setups: Sequence[TrialSetup]) -> list[Outcome]:
         """Run the trials of ``setups`` in lockstep with ``method`` (already fitted on ``shape``).
@@ -191,7 +185,7 @@ class Simulator(ABC):
         except Exception as exc:
             raise MethodFailure("reset", exc) from exc
         has_finished = callable(getattr(method, "finished", None))
-        self._schedule = _target_schedule(setups)
+        schedule = TargetSchedule.of(setups)
         state = self._begin(shape, setups)
 
         pos = np.zeros((n_max, K, 2))
@@ -200,8 +194,10 @@ class Simulator(ABC):
         call_ms = np.zeros((n_max, K))
         length = np.zeros(K, dtype=int)  # samples recorded per motion
         active = np.ones(K, dtype=bool)
+        all_active = True
         status = np.array(["ok"] * K, dtype=object)
         reason = np.array([""] * K, dtype=object)
+        settle_min, limit_min = settle.min(), limits.min()
 
         for step in range(n_max):
             t = step * dt
@@ -225,28 +221,38 @@ class Simulator(ABC):
             realized = xdot if xdot is not None else self._realized_velocity(state, v, t)
             pos[step], vel[step], tgt[step], call_ms[step] = x, realized, target, elapsed
             length += active
-            failed_now = np.zeros(K, dtype=bool)
-            if bad is not None:
-                for k in np.flatnonzero(active & bad.astype(bool)):
-                    status[k], reason[k] = "failed", f"t={t:.3f}s: {bad[k]}"
-                    failed_now[k] = True
             d = x - target
             arrived = (np.einsum("ij,ij->i", d, d) < END_DISTANCE**2) & (
                 np.einsum("ij,ij->i", realized, realized) < END_SPEED**2
             )
             if done is not None:
                 arrived |= done
-            ended = active & (t + 1e-12 >= settle) & arrived & ~failed_now
-            timed = active & ~ended & ~failed_now & (t + 1e-12 >= limits)
-            for k in np.flatnonzero(timed):
-                status[k] = "timed_out"
-                reason[k] = f"time limit {limits[k]:.3f} s reached before the target"
-            active &= ~(ended | timed | failed_now)
-            if not active.any():
-                break
-            v = v * active[:, None]
+            stopping = active & arrived
+            if t + 1e-12 >= settle_min:
+                stopping &= t + 1e-12 >= settle
+            else:
+                stopping[:] = False
+            if bad is not None:
+                failed_now = active & bad.astype(bool)
+                for k in np.flatnonzero(failed_now):
+                    status[k], reason[k] = "failed", f"t={t:.3f}s: {bad[k]}"
+                stopping |= failed_now
+            if t + 1e-12 >= limit_min:
+                timed = active & ~stopping & (t + 1e-12 >= limits)
+                for k in np.flatnonzero(timed):
+                    status[k] = "timed_out"
+                    reason[k] = f"time limit {limits[k]:.3f} s reached before the target"
+                stopping |= timed
+            if stopping.any():
+                active &= ~stopping
+                all_active = False
+                if not active.any():
+                    break
+            if not all_active:
+                v = v * active[:, None]
             self._advance(state, v, t, active, target)
-            target = target + dt * self._target_velocity(state, setups, t) * active[:, None]
+            if schedule.moves_at(t):
+                target = target + dt * schedule.velocity_at(t) * active[:, None]
 
         outcomes = []
         for k, s in enumerate(setups):
@@ -271,6 +277,10 @@ def _check_velocity(v: Any, K: int) -> tuple[np.ndarray, np.ndarray | None]:
     An answer of the wrong shape or type cannot be pinned to one motion of the batch: it raises
     :class:`MethodFailure`, and the batch is re-run trial by trial.
     """
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (K, 2):
+        speed2 = np.einsum("ij,ij->i", v, v)  # the common case, checked first: a float array
+        if speed2.max() <= MAX_SPEED**2:  # NaN compares False
+            return v, None
     try:
         arr = np.asarray(v)
     except Exception as exc:
@@ -293,15 +303,47 @@ def _check_velocity(v: Any, K: int) -> tuple[np.ndarray, np.ndarray | None]:
     return np.where(finite[:, None], arr, 0.0), bad
 
 
-def _target_schedule(setups: Sequence[TrialSetup]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """When and how fast each trial's target moves: from (K,), to (K,) [s], velocity (K, 2)."""
-    K = len(setups)
-    move_from, move_to, move_vel = np.full(K, np.inf), np.full(K, -np.inf), np.zeros((K, 2))
-    for k, s in enumerate(setups):
-        if s.params.scenario == "moving-target":
-            move_from[k], move_to[k] = s.params.t_p, s.params.t_p + s.params.duration
-            move_vel[k] = s.params.push_velocity
-    return move_from, move_to, move_vel
+@dataclass(eq=False)
+class TargetSchedule:
+    """When and how fast each trial's target moves (``moving-target``, SPEC §4.2).
+
+    The target of trial k moves at ``b·u`` during every control period that starts at a time
+    ``t`` with ``t_p ≤ t < t_p + τ_d``; the loop moves the target it gives the method by it, and
+    the arm's target mocap body follows.
+
+    Attributes:
+        move_from: ``t_p`` (K,) [s], +inf for trials whose target stays.
+        move_to: ``t_p + τ_d`` (K,) [s], −inf for trials whose target stays.
+        velocity: ``b·u`` (K, 2) [mm/s], 0 for trials whose target stays.
+    """
+
+    move_from: np.ndarray
+    move_to: np.ndarray
+    velocity: np.ndarray
+
+    @classmethod
+    def of(cls, setups: Sequence[TrialSetup]) -> TargetSchedule:
+        K = len(setups)
+        move_from, move_to, vel = np.full(K, np.inf), np.full(K, -np.inf), np.zeros((K, 2))
+        for k, s in enumerate(setups):
+            if s.params.scenario == "moving-target":
+                move_from[k], move_to[k] = s.params.t_p, s.params.t_p + s.params.duration
+                vel[k] = s.params.push_velocity
+        return cls(move_from, move_to, vel)
+
+    @cached_property
+    def window(self) -> tuple[float, float]:
+        """The earliest start and the latest end of the targets' motions [s]."""
+        return float(self.move_from.min()), float(self.move_to.max())
+
+    def moves_at(self, t: float) -> bool:
+        """Whether the period from ``t`` lies in :attr:`window` (if not, no target moves in it)."""
+        lo, hi = self.window
+        return lo <= t < hi
+
+    def velocity_at(self, t: float) -> np.ndarray:
+        """Each trial's target velocity during the period from ``t`` [mm/s], (K, 2)."""
+        return self.velocity * ((self.move_from <= t) & (t < self.move_to))[:, None]
 
 
 def _failed(setup: TrialSetup, reason: str) -> Outcome:

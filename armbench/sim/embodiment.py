@@ -61,8 +61,9 @@ __all__ = [
     "parse_overrides",
 ]
 
-#: The folder of the MJCF files.
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+#: The folder of the MJCF files: the repository's ``models/``, which ``armbench/models`` links to
+#: so that a built wheel ships a copy inside the package.
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 #: The scene every embodiment is composed on.
 SCENE_XML = MODELS_DIR / "scene.xml"
 

@@ -25,10 +25,18 @@ from armbench.scenarios import PROTOCOL_VERSION, list_scenarios
 from armbench.sim import SIMULATORS
 from armbench.sweep.config import SimConfig, SweepConfig
 from armbench.sweep.executors import Limits, make_executor
-from armbench.sweep.plan import FitTask, MethodSpec, plan_trials
+from armbench.sweep.plan import DEFAULT_BATCH_SIZE, FitTask, MethodSpec, WarmUp, plan_trials
 from armbench.sweep.store import RunLock, Store, export, read_results
 
-__all__ = ["DEFAULT_METHODS", "Limits", "SweepConfig", "export", "read_results", "sweep"]
+__all__ = [
+    "DEFAULT_BATCH_SIZE",
+    "DEFAULT_METHODS",
+    "Limits",
+    "SweepConfig",
+    "export",
+    "read_results",
+    "sweep",
+]
 
 #: ``armbench run``'s default methods: every registered reference method.
 DEFAULT_METHODS = "all"
@@ -121,7 +129,7 @@ def sweep(
     out: str | Path = "runs/default",
     workers: int | None = None,
     dask: str | None = None,
-    batch_size: int = 128,
+    batch_size: int = DEFAULT_BATCH_SIZE,
     data: str | Path | None = None,
     hyper: dict[str, dict[str, Any]] | None = None,
     overrides: dict[str, Any] | None = None,
@@ -201,7 +209,7 @@ def sweep(
                            protocol=PROTOCOL_VERSION, versions=_versions(),
                            created=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
                            dataset=ds.name)
-        executor = make_executor(workers, dask, limits)
+        executor = make_executor(workers, dask, limits, WarmUp((cfg.data,), cfg.sims))
         try:
             fit_errors = _fit_all(store, executor, specs, cfg, run_modules, extra, progress)
             done = store.done_keys()

@@ -12,6 +12,7 @@ fault fail, with the reason; the others give the rows they would have given in a
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import threading
@@ -24,7 +25,7 @@ from multiprocessing.connection import wait
 from typing import Any
 
 from armbench.errors import ArmbenchError, ConfigError
-from armbench.sweep.plan import FitTask, TrialTask
+from armbench.sweep.plan import FitTask, TrialTask, WarmUp
 
 __all__ = ["DaskExecutor", "Limits", "LocalExecutor", "Supervisor", "make_executor"]
 
@@ -56,11 +57,14 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 START_SECONDS = 300.0
 
 
-def _child_main(conn: Any) -> None:
-    """The loop of a worker process: receive a task, run it, send the result."""
-    from armbench.sweep.worker import run_task
+def _child_main(conn: Any, warm: WarmUp | None = None) -> None:
+    """The loop of a worker process: warm up, then receive a task, run it, send the result."""
+    from armbench.sweep.worker import run_task, warm_up
 
-    conn.send(("ready", None))  # imports done: the parent's task clocks start from here
+    if warm is not None:
+        with contextlib.suppress(Exception):  # the tasks that need it will report the error
+            warm_up(warm)
+    conn.send(("ready", None))  # set-up done: the parent's task clocks start from here
     while True:
         try:
             task = conn.recv()
@@ -91,18 +95,20 @@ class Supervisor:
 
     Args:
         limits: the task limits.
+        warm: what the child builds before its first task (data sets, simulators).
         context: the multiprocessing start method (``spawn`` by default: a clean interpreter).
     """
 
-    def __init__(self, limits: Limits, context: str = "spawn") -> None:
+    def __init__(self, limits: Limits, warm: WarmUp | None = None, context: str = "spawn") -> None:
         self.limits = limits
+        self.warm = warm
         self.ctx = mp.get_context(context)
         self.proc: Any = None
         self.conn: Any = None
 
     def _start(self) -> None:
         parent, child = self.ctx.Pipe()
-        self.proc = self.ctx.Process(target=_child_main, args=(child,), daemon=True,
+        self.proc = self.ctx.Process(target=_child_main, args=(child, self.warm), daemon=True,
                                      name="armbench-worker")
         # one BLAS thread per worker: processes are the parallelism (set before the child imports)
         for var in _THREAD_VARS:
@@ -110,7 +116,8 @@ class Supervisor:
         self.proc.start()
         child.close()
         self.conn = parent
-        # wait for the child's imports, so that they do not count against a task's time limit
+        # wait for the child's imports and warm-up, so that they do not count against a task's
+        # time limit
         try:
             ready = parent.poll(START_SECONDS) and parent.recv() == ("ready", None)
         except (EOFError, OSError):
@@ -198,15 +205,18 @@ class LocalExecutor:
     Args:
         workers: how many processes (default: all cores).
         limits: task limits.
+        warm: what each process builds before its first task.
     """
 
     name = "local"
 
-    def __init__(self, workers: int | None = None, limits: Limits | None = None) -> None:
+    def __init__(self, workers: int | None = None, limits: Limits | None = None,
+                 warm: WarmUp | None = None) -> None:
         self.workers = workers or os.cpu_count() or 1
         if self.workers < 1:
             raise ConfigError(f"workers must be >= 1, got {self.workers}")
         self.limits = limits or Limits()
+        self.warm = warm
         self._local = threading.local()
         self._all: list[Supervisor] = []
         self._lock = threading.Lock()
@@ -215,7 +225,7 @@ class LocalExecutor:
     def _supervisor(self) -> Supervisor:
         sup = getattr(self._local, "sup", None)
         if sup is None:
-            sup = self._local.sup = Supervisor(self.limits)
+            sup = self._local.sup = Supervisor(self.limits, self.warm)
             with self._lock:
                 self._all.append(sup)
         return sup
@@ -239,14 +249,14 @@ _DASK_SUPERVISOR: dict[str, Supervisor] = {}
 _DASK_LOCK = threading.Lock()
 
 
-def _dask_run(task: Any, limits: Limits) -> Any:
+def _dask_run(task: Any, limits: Limits, warm: WarmUp | None = None) -> Any:
     """Runs on a Dask worker: the task goes to this worker's supervised child process."""
     name = threading.current_thread().name
     # Dask's worker processes are daemonic, and multiprocessing refuses children to those; the
     # supervisor kills and reaps its child itself, so the flag's protection is not needed here.
     mp.current_process()._config["daemon"] = False  # type: ignore[attr-defined]
     with _DASK_LOCK:
-        sup = _DASK_SUPERVISOR.setdefault(name, Supervisor(limits))
+        sup = _DASK_SUPERVISOR.setdefault(name, Supervisor(limits, warm))
     return sup.run(task)
 
 
@@ -258,15 +268,17 @@ class DaskExecutor:
             :class:`distributed.LocalCluster` of ``workers`` single-threaded processes.
         workers: processes of the local cluster.
         limits: task limits.
+        warm: what each worker's child process builds before its first task.
     """
 
     name = "dask"
 
     def __init__(self, address: str, workers: int | None = None,
-                 limits: Limits | None = None) -> None:
+                 limits: Limits | None = None, warm: WarmUp | None = None) -> None:
         from distributed import Client, LocalCluster
 
         self.limits = limits or Limits()
+        self.warm = warm
         self.cluster = None
         if address == "local":
             self.cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
@@ -285,7 +297,8 @@ class DaskExecutor:
         tasks = list(tasks)
         if not tasks:
             return
-        futures = self.client.map(_dask_run, tasks, limits=self.limits, pure=False)
+        futures = self.client.map(_dask_run, tasks, limits=self.limits, warm=self.warm,
+                                  pure=False)
         index = {f.key: t for f, t in zip(futures, tasks, strict=True)}
         for fut in dask_completed(futures):
             yield index[fut.key], fut.result()
@@ -297,10 +310,11 @@ class DaskExecutor:
 
 
 def make_executor(workers: int | None = None, dask: str | None = None,
-                  limits: Limits | None = None) -> LocalExecutor | DaskExecutor:
+                  limits: Limits | None = None, warm: WarmUp | None = None
+                  ) -> LocalExecutor | DaskExecutor:
     """The local executor, or the Dask one when ``dask`` is an address or ``local``."""
     if dask:
-        return DaskExecutor(dask, workers, limits)
-    return LocalExecutor(workers, limits)
+        return DaskExecutor(dask, workers, limits, warm)
+    return LocalExecutor(workers, limits, warm)
 
 

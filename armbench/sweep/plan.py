@@ -10,7 +10,20 @@ from typing import Any
 from armbench.scenarios import PROTOCOL_VERSION
 from armbench.sweep.config import SimConfig, SweepConfig
 
-__all__ = ["FitTask", "MethodSpec", "TrialTask", "module_file", "plan_trials"]
+__all__ = [
+    "DEFAULT_BATCH_SIZE",
+    "FitTask",
+    "MethodSpec",
+    "TrialTask",
+    "WarmUp",
+    "module_file",
+    "plan_trials",
+]
+
+#: Motions per lockstep batch, at most (``--batch-size``). Larger batches share each control
+#: step's Python work among more arms (on the arm: 256 → 17.2 ms per trial, 128 → 18.4, 64 →
+#: ~21; ``benchmarks/throughput.py``); results do not depend on it.
+DEFAULT_BATCH_SIZE = 256
 
 
 @dataclass(frozen=True)
@@ -57,6 +70,19 @@ class FitTask:
 
 
 @dataclass(frozen=True)
+class WarmUp:
+    """What a new worker process builds before it reports ready: data sets and simulators.
+
+    Attributes:
+        data: the data sets (paths; "" for LASA).
+        sims: the simulator set-ups.
+    """
+
+    data: tuple[str, ...] = ()
+    sims: tuple[SimConfig, ...] = ()
+
+
+@dataclass(frozen=True)
 class TrialTask:
     """A lockstep batch: trials of one method, shape, simulator set-up and seed."""
 
@@ -96,7 +122,11 @@ def plan_trials(
     extra_modules: str = "",
     fit_errors: dict[tuple[str, str], str] | None = None,
 ) -> Iterator[TrialTask]:
-    """The trial tasks still to run, batched, grouped by method and shape (for fit reuse)."""
+    """The trial tasks still to run, batched, grouped by method and shape (for fit reuse).
+
+    The trials of one method, shape, simulator set-up and seed are split into the fewest batches
+    of at most ``batch_size``, of equal sizes (±1).
+    """
     fit_errors = fit_errors or {}
     for spec in specs:
         for shape in cfg.shapes:
@@ -107,5 +137,9 @@ def plan_trials(
                                       cfg.save_trajectories)
                     todo = [(sc, i) for sc in cfg.scenarios for i in range(cfg.trials)
                             if proto.key(sc, i) not in done]
-                    for lo in range(0, len(todo), batch_size):
-                        yield replace(proto, items=tuple(todo[lo : lo + batch_size]))
+                    # equal batches of at most batch_size: a lockstep batch lasts as long as
+                    # its longest motion, so an even split wastes the least
+                    n = -(-len(todo) // batch_size)
+                    for j in range(n):
+                        lo, hi = j * len(todo) // n, (j + 1) * len(todo) // n
+                        yield replace(proto, items=tuple(todo[lo:hi]))

@@ -12,11 +12,11 @@ from armbench.methods.base import load_method, make_method
 from armbench.scenarios import draw_params
 from armbench.sim import Simulator, get_simulator
 from armbench.sweep.config import SimConfig
-from armbench.sweep.plan import FitTask, MethodSpec, TrialTask, module_file
+from armbench.sweep.plan import FitTask, MethodSpec, TrialTask, WarmUp, module_file
 from armbench.sweep.store import pack_trajectory
 from armbench.trial import TrialKey, TrialResult, run_batch
 
-__all__ = ["failed_rows", "run_task"]
+__all__ = ["failed_rows", "run_task", "warm_up"]
 
 _DATASETS: dict[str, Dataset] = {}
 _SIMS: dict[SimConfig, Simulator] = {}
@@ -118,6 +118,14 @@ def trial_task(task: TrialTask) -> dict[str, Any]:
                 trajs.append((tuple(vars(r.key).values()),
                               pack_trajectory(tr.t, tr.pos, tr.vel, r.target_path)))
     return {"rows": rows, "trajectories": trajs}
+
+
+def warm_up(warm: WarmUp) -> None:
+    """Load the data sets and build the simulators a sweep's tasks will use (cached)."""
+    for path in warm.data:
+        dataset(path)
+    for cfg in warm.sims:
+        simulator(cfg)
 
 
 def run_task(task: FitTask | TrialTask) -> dict[str, Any]:
