@@ -60,6 +60,24 @@ def test_resume_is_a_no_op_on_a_finished_run_and_config_is_checked(tmp_path):
         sweep(**{**SMALL, "trials": 5}, out=out, workers=1)
 
 
+def test_other_physics_is_not_resumed(tmp_path, monkeypatch):
+    from armbench.sim.arm import ArmSimulator
+    from armbench.sim.embodiment import get_embodiment
+
+    emb = get_embodiment("default")
+    assert ArmSimulator().fingerprint() == ArmSimulator().fingerprint()
+    assert ArmSimulator("heavy").fingerprint() != ArmSimulator().fingerprint()
+    assert ArmSimulator(overrides={"timestep": emb.timestep / 2}).fingerprint() != (
+        ArmSimulator().fingerprint())
+    arm = dict(SMALL, sim="arm", shapes="Angle", scenarios="none", trials=1)
+    out = tmp_path / "run"
+    sweep(**arm, out=out, workers=1)
+    # the same options, but the arm's model changed since (a default, or the model files)
+    monkeypatch.setattr(ArmSimulator, "fingerprint", lambda self: "other-physics")
+    with pytest.raises(StoreError, match="another configuration.*physics"):
+        sweep(**arm, out=out, workers=1)
+
+
 def test_metadata_and_modules_are_recorded(tmp_path):
     out = tmp_path / "run"
     sweep(**SMALL, out=out, workers=1)

@@ -41,6 +41,7 @@ mocap body and the target the method was given [LASA mm] (zero up to rounding).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -60,7 +61,7 @@ from armbench.sim.base import (
     TargetSchedule,
     TrialSetup,
 )
-from armbench.sim.embodiment import load_embodiment
+from armbench.sim.embodiment import embodiment_xml, load_embodiment
 from armbench.sim.ik import IKSolver, make_ik, site_jacobian
 from armbench.sim.workspace import (
     SCALE,
@@ -185,6 +186,10 @@ class ArmSimulator(Simulator):
 
     def config(self) -> dict[str, Any]:
         return {"sim": self.name, "embodiment": self.embodiment.name, "ik": self.ik.name}
+
+    def fingerprint(self) -> str:
+        """SHA-256 (16 hex characters) of the composed MJCF scene: every number of the physics."""
+        return hashlib.sha256(embodiment_xml(self.embodiment).encode()).hexdigest()[:16]
 
     def __reduce__(self) -> tuple[Any, ...]:
         # rebuilt from its arguments in the receiving process (sweep workers)

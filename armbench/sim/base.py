@@ -131,6 +131,14 @@ class Simulator(ABC):
         """What identifies this simulator's set-up in results (embodiment, IK solver, ...)."""
         return {"sim": self.name}
 
+    def fingerprint(self) -> str:
+        """A hash of what the simulator's physics is made of ("" where code alone defines it).
+
+        A sweep's configuration digest holds it, so that a run directory made with other
+        physics (the arm's model files or an embodiment default changed) is not resumed.
+        """
+        return ""
+
     # ---------------------------------------------------------------- hooks
     @abstractmethod
     def _begin(self, shape: Shape, setups: Sequence[TrialSetup]) -> Any:

@@ -55,6 +55,7 @@ __all__ = [
     "SCENE_XML",
     "Embodiment",
     "build_model",
+    "embodiment_xml",
     "get_embodiment",
     "list_embodiments",
     "load_embodiment",
@@ -199,7 +200,7 @@ def _coerce(key: str, value: Any) -> Pair | float:
 def _geometry_check(emb: Embodiment) -> None:
     from armbench.sim.workspace import ArmGeometry
 
-    ArmGeometry.from_model(_compile(_xml(emb))).check_workspace()
+    ArmGeometry.from_model(_compile(embodiment_xml(emb))).check_workspace()
 
 
 def parse_overrides(items: Iterable[str] | str | None) -> dict[str, Any]:
@@ -236,7 +237,8 @@ def parse_overrides(items: Iterable[str] | str | None) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- MJCF
-def _xml(emb: Embodiment) -> str:
+def embodiment_xml(emb: Embodiment) -> str:
+    """The MJCF text of the scene with the embodiment's numbers written in."""
     return _compose(replace(emb, name=""))
 
 
@@ -276,7 +278,7 @@ def _compile(xml: str) -> mujoco.MjModel:
 
 def build_model(emb: Embodiment) -> mujoco.MjModel:
     """Compile the scene with the embodiment's numbers; a new model on every call."""
-    return _compile(_xml(emb))
+    return _compile(embodiment_xml(emb))
 
 
 def load_embodiment(

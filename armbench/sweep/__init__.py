@@ -87,7 +87,10 @@ def _method_specs(methods: Any, hyper: dict[str, dict[str, Any]]
 
 
 def _sim_configs(sim: Any, embodiment: Any, ik: Any, overrides: dict[str, Any] | None
-                 ) -> tuple[SimConfig, ...]:
+                 ) -> tuple[tuple[SimConfig, ...], tuple[str, ...]]:
+    """The simulator set-ups, and each one's physics fingerprint."""
+    from armbench.sim import get_simulator
+
     out = []
     for s in _split(sim) or ["arm"]:
         if s not in SIMULATORS:
@@ -98,12 +101,9 @@ def _sim_configs(sim: Any, embodiment: Any, ik: Any, overrides: dict[str, Any] |
         for emb in _split(embodiment) or ["default"]:
             for solver in _split(ik) or ["dls"]:
                 out.append(SimConfig("arm", emb, solver, tuple(sorted((overrides or {}).items()))))
-    for cfg in out:  # fail early on an unknown embodiment, solver or override
-        if cfg.sim == "arm":
-            from armbench.sim import get_simulator
-
-            get_simulator("arm", **cfg.options())
-    return tuple(out)
+    # building each fails early on an unknown embodiment, solver or override
+    physics = tuple(get_simulator(cfg.sim, **cfg.options()).fingerprint() for cfg in out)
+    return tuple(out), physics
 
 
 def _versions() -> dict[str, str]:
@@ -177,12 +177,14 @@ def sweep(
     hyper = hyper or {}
     ds = load_dataset(data)
     specs, recorded = _method_specs(methods, hyper)
+    sims, physics = _sim_configs(sim, embodiment, ik, overrides)
     cfg = SweepConfig(
         methods=tuple(s.name for s in specs),
         shapes=tuple(resolve_names("shape", shapes, list(ds))),
         scenarios=tuple(resolve_names("scenario", scenarios, list_scenarios())),
         trials=int(trials),
-        sims=_sim_configs(sim, embodiment, ik, overrides),
+        sims=sims,
+        physics=physics,
         seeds=tuple(int(s) for s in _split(seed)),
         hyper=tuple(sorted((m, tuple(sorted(h.items()))) for m, h in recorded.items())),
         fingerprint=ds.fingerprint,

@@ -1,8 +1,9 @@
 """The configuration of a sweep: what it runs (hashed, so a resume can check it) and how.
 
 Only what changes results is in the hash: methods, hyper-parameters, shapes, scenarios, trials,
-simulators, embodiments, IK solvers, overrides, seeds, the data set's fingerprint and the protocol
-version. Workers, batch size and executor change how fast, never what.
+simulators, embodiments, IK solvers, overrides, the physics' fingerprints (the composed MJCF of
+each embodiment), seeds, the data set's fingerprint and the protocol version. Workers, batch size
+and executor change how fast, never what.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ class SweepConfig:
         scenarios: scenario ids.
         trials: trials per scenario and shape.
         sims: the simulator set-ups.
+        physics: each set-up's physics fingerprint (:meth:`armbench.sim.Simulator.fingerprint`).
         seeds: the seeds of the parameter draws.
         hyper: hyper-parameters per method name.
         fingerprint: the data set's fingerprint.
@@ -58,6 +60,7 @@ class SweepConfig:
     scenarios: tuple[str, ...]
     trials: int
     sims: tuple[SimConfig, ...]
+    physics: tuple[str, ...] = ()
     seeds: tuple[int, ...] = (0,)
     hyper: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     fingerprint: str = ""
