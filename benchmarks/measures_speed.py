@@ -7,8 +7,10 @@ sweep does), then ``evaluate`` scores demonstration 0 against a reproduction of 
 pushed and noisy: sampled like the demonstration (1000 samples), three times as densely (3000, the
 worst case: every sample is in motion), and at the demonstration's rate but held at the end up to
 three times the duration (3000, as a trial that timed out). Both wall time and process CPU time are
-printed: on a busy machine the wall time also counts waiting for a processor. A breakdown per
-measure function (each doing its own resampling and filtering) follows.
+printed: on a busy machine the wall time also counts waiting for a processor. The last column is
+the CPU time per trial of ``evaluate_many`` on a batch of ``--batch`` such trials of one shape (what
+a sweep's lockstep batch costs). A breakdown per measure function (each doing its own resampling
+and filtering) follows.
 """
 
 from __future__ import annotations
@@ -53,17 +55,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--shapes", type=int, default=8, help="how many LASA shapes")
     parser.add_argument("--repeat", type=int, default=20, help="timed calls per case")
+    parser.add_argument("--batch", type=int, default=64, help="trials per evaluate_many call")
     args = parser.parse_args()
 
     dataset = load_dataset()
     rng = np.random.default_rng(0)
     names = list(dataset)[: args.shapes]
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
-    print(f"{'case':>18} {'evaluate wall [ms]':>19} {'cpu [ms]':>9}   ({len(names)} shapes)")
+    print(f"{'case':>18} {'evaluate wall [ms]':>19} {'cpu [ms]':>9} {'batched cpu [ms]':>17}"
+          f"   ({len(names)} shapes)")
     cases = {}
     references = {name: am.powerlaw_reference(dataset[name].demos) for name in names}
     for label, n, hold in (("1000", 1000, 1.0), ("3000", 3000, 1.0), ("3000 timed out", 3000, 2.5)):
-        walls, cpus = [], []
+        walls, cpus, batched = [], [], []
         for name in names:
             reference = references[name]
             demo = dataset[name].demos[0]
@@ -74,7 +78,12 @@ def main() -> None:
             wall, cpu = clock(lambda d=demo, r=repro, c=context: am.evaluate(d, r, **c), args.repeat)
             walls.append(wall)
             cpus.append(cpu)
-        print(f"{label:>18} {statistics.mean(walls):>19.2f} {statistics.mean(cpus):>9.2f}")
+            many = [args.batch * [x] for x in (demo, repro, context["excluded"], context["call_ms"])]
+            _, cpu = clock(lambda m=many, ref=reference: am.evaluate_many(
+                m[0], m[1], ref, excluded=m[2], call_ms=m[3]), max(1, args.repeat // 4))
+            batched.append(cpu / args.batch)
+        print(f"{label:>18} {statistics.mean(walls):>19.2f} {statistics.mean(cpus):>9.2f} "
+              f"{statistics.mean(batched):>17.2f}")
 
     print("\nper measure function, cpu [ms], mean over the shapes (each resamples on its own)")
     contexts = {"jerk": ("excluded",), "compute_ms": ("call_ms",), "power_law": ("reference",)}

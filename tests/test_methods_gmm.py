@@ -133,6 +133,49 @@ def test_gmr_of_one_gaussian_is_the_conditional_mean():
     np.testing.assert_allclose(gmr(x), expected, rtol=1e-12, atol=1e-12)
 
 
+def test_regressor_is_the_mixture_of_linear_models():
+    """The regression equals ``Σ_k h_k (A_k x + b_k)`` written out with the EM helpers."""
+    data, _, _, _ = _three_blobs()
+    gmm = fit_gmm(np.hstack([data, data[:, ::-1] ** 2 / 10.0]), 3, np.random.default_rng(0))
+    reg = Regressor.from_gmm(gmm, n_in=2)
+    x = np.random.default_rng(1).uniform(-30, 30, (200, 2))
+    h = responsibilities(x, GMM(gmm.priors, gmm.means[:, :2], gmm.covs[:, :2, :2]))
+    expected = np.einsum("nk,nko->no", h, reg.b[None] + np.einsum("koi,ni->nko", reg.A, x))
+    np.testing.assert_allclose(reg.weights(x), h, rtol=1e-12, atol=1e-300)
+    np.testing.assert_allclose(reg(x), expected, rtol=1e-11, atol=1e-12)
+
+
+def test_regressor_batch_equals_singles_to_the_bit():
+    m = _fitted("gmr", "Multi_Models_4")
+    x = np.random.default_rng(4).uniform(-60, 60, (33, 2))
+    batch = m._gmr()(x)
+    for k in range(len(x)):
+        np.testing.assert_array_equal(m._gmr()(x[k : k + 1]), batch[k : k + 1])
+
+
+def test_hyperparameters_are_stored_typed_and_numpy_numbers_accepted():
+    m = GMR(n_components=np.int64(5), reg=0, seed=np.int64(2), subsample=3.0)
+    assert m.get_params() == {"n_components": 5, "reg": 0.0, "seed": 2, "subsample": 3, "rest_weight": 0.03}
+    assert [type(v) for v in m.get_params().values()] == [int, float, int, int, float]
+    assert CLFDM(rho0=None).rho0 is None and CLFDM(rho0=2).rho0 == 2.0
+    with pytest.raises(ConfigError, match=r"rho0 must be a number > 0 \(or None\), got -1"):
+        CLFDM(rho0=-1)
+    with pytest.raises(ConfigError, match="n_components"):
+        GMR(n_components=float("nan"))
+
+
+def test_bounds_must_name_hyperparameters():
+    from armbench.methods.base import Method, Positive
+
+    with pytest.raises(TypeError, match="gian"):
+
+        class Typo(Method):
+            bounds = {"gian": Positive()}  # noqa: RUF012
+
+            def __init__(self, gain: float = 1.0) -> None:
+                self._store_hyperparameters(locals())
+
+
 def test_responsibilities_are_finite_far_from_the_data():
     data = _three_blobs()[0]
     gmm = fit_gmm(data, 3, np.random.default_rng(0))

@@ -120,6 +120,15 @@ def test_batch_equals_singles():
     np.testing.assert_allclose(batch, singles, rtol=1e-12, atol=1e-12)
 
 
+def test_velocity_is_the_network():
+    """``velocity``'s own tanh agrees with the network ``s · f(e / s)`` that fitting uses."""
+    m = _fitted("Multi_Models_1")
+    x = np.random.default_rng(5).uniform(-80, 80, (300, 2))
+    target = np.random.default_rng(6).uniform(-5, 5, (300, 2))
+    expected = m.scale * m._field((x - target) / m.scale)
+    np.testing.assert_allclose(m.velocity(x, target, 0.0), expected, rtol=1e-12, atol=1e-12)
+
+
 def test_reset_is_a_no_op():
     m = _fitted("Angle")
     x, target = np.array([[-30.0, 10.0]]), np.zeros((1, 2))

@@ -312,3 +312,69 @@ def test_every_lasa_shape(name, lasa):
         report.append(f"{shape.name}: {np.mean(ours):.2f} vs {np.mean(base):.2f} mm, {fit_s:.2f} s")
     assert len(report) == 30
     assert wins >= 25, "\n".join(report)
+
+
+# --------------------------------------------------------------------------- per-step shortcuts
+def test_promp_variance_by_anti_diagonals():
+    """``Σ(z) = φ(z)ᵀ C φ(z)`` from the 2B − 1 anti-diagonal sums equals the full quadratic form."""
+    m = ProMP()
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(3, m.n_basis, 60))
+    cov = X @ X.swapaxes(1, 2) / 60 + 0.1 * np.eye(m.n_basis)  # (3, B, B)
+    even, odd = m._variance_terms(cov)
+    z = np.linspace(0.0, m._z_end, 41)
+    phi, _ = m._basis(z)  # (Z, B)
+    direct = np.einsum("za,kab,zb->kz", phi, cov, phi)
+    u = (z[:, None] - m._c) / m._sd
+    psi = np.exp(-0.5 * u**2)
+    terms = (psi**2) @ even.T + (psi[:, :-1] * psi[:, 1:]) @ odd.T  # (Z, 3)
+    np.testing.assert_allclose(terms.T / psi.sum(axis=1) ** 2, direct, rtol=1e-12)
+
+
+def test_tpgmm_solve_spd():
+    from armbench.methods.tpgmm import _PAIRS, _solve_spd
+
+    rng = np.random.default_rng(2)
+    X = rng.normal(size=(2, 5, 4, 6))
+    M = X @ X.swapaxes(-1, -2) + 1e-3 * np.eye(4)  # (R, K, 4, 4)
+    rhs = rng.normal(size=(2, 5, 4))
+    packed = np.stack([M[..., i, j] for i, j in _PAIRS], axis=1)  # (R, 10, K)
+    y = _solve_spd(packed, rhs.transpose(0, 2, 1))  # (R, 4, K)
+    np.testing.assert_allclose(y.transpose(0, 2, 1), np.linalg.solve(M, rhs[..., None])[..., 0], rtol=1e-10)
+
+
+def test_tpgmm_reference_is_the_product_of_the_frames(lasa):
+    """The reference equals Calinon's TP-GMR computed as written: per frame in the world, inverses."""
+    from armbench.methods.tpgmm import _rotation
+
+    shape = lasa["Multi_Models_1"]
+    m = fitted("tpgmm", shape)
+    rng = np.random.default_rng(3)
+    start = _blend.demo_starts(shape)[[0, 2, 4, 6]] + shape.target + rng.normal(0, 2, (4, 2))
+    target = np.tile(shape.target, (4, 1))
+    m.reset(start, target)
+    moved = target + np.array([3.0, -1.0])  # the target frame follows the current target
+    mu, cov = m.means, m.covs  # (R, C, P, 5), (R, C, P, 5, 5)
+    a = cov[..., 1:, 0] / cov[..., 0, 0][..., None]
+    S = cov[..., 1:, 1:] - a[..., :, None] * cov[..., 0, 1:][..., None, :]
+    A = np.zeros((4, 4, 4))
+    A[:, :2, :2] = A[:, 2:, 2:] = _rotation(target - start)
+    for t in (0.0, 0.3, 1.1, 2.5):
+        z = t / m._tau  # (K,)
+        logh = np.log(m.priors) - 0.5 * np.log(2 * np.pi * cov[..., 0, 0, 0]) - 0.5 * (
+            z[:, None, None] - mu[..., 0, 0]
+        ) ** 2 / cov[..., 0, 0, 0]
+        h = np.exp(logh - logh.max(axis=2, keepdims=True))
+        h /= h.sum(axis=2, keepdims=True)  # (K, R, C)
+        m_loc = mu[..., 1:] + a * (z[:, None, None, None, None] - mu[..., :1])  # (K, R, C, P, 4)
+        mp = np.einsum("krc,krcpi->krpi", h, m_loc)
+        Sp = np.einsum("krc,rcpij->krpij", h, S)
+        mw = np.einsum("kij,krpj->krpi", A, mp)
+        mw[:, :, 0, :2] += start[:, None]
+        mw[:, :, 1, :2] += moved[:, None]
+        prec = np.linalg.inv(np.einsum("kij,krpjl,kml->krpim", A, Sp, A))
+        m_hat = np.linalg.solve(prec.sum(axis=2), (prec @ mw[..., None]).sum(axis=2))[..., 0]
+        ref = np.einsum("kr,kri->ki", m._rho, m_hat)
+        x_hat, x_dot = m.reference(moved, t)
+        np.testing.assert_allclose(x_hat, ref[:, :2], rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(x_dot, ref[:, 2:] / m._tau[:, None], rtol=1e-10, atol=1e-9)

@@ -22,14 +22,15 @@ from __future__ import annotations
 import numpy as np
 
 from armbench.data import Shape
-from armbench.errors import ConfigError, MethodError
+from armbench.errors import MethodError
+from armbench.methods.base import Method
 
 __all__ = [
     "MIN_WIDTH",
     "REGION_RADIUS",
     "Batch",
+    "BlendedMethod",
     "blend_weights",
-    "check_positive",
     "demo_starts",
     "kernel_width",
     "require_batch",
@@ -41,25 +42,6 @@ __all__ = [
 REGION_RADIUS = 0.2
 #: Smallest kernel width [mm]: demonstrations that start at one point still blend smoothly.
 MIN_WIDTH = 1.0
-
-
-def check_positive(
-    name: str, value: float, *, integer: bool = False, minimum: float = 0.0, or_equal: bool = False
-) -> None:
-    """Raise :class:`ConfigError` unless ``value`` is a number above ``minimum`` (an int if asked).
-
-    Args:
-        name: the hyper-parameter, for the message.
-        value: its value.
-        integer: it must be an integer.
-        minimum: the bound.
-        or_equal: ``value == minimum`` is allowed too.
-    """
-    kind = "an integer" if integer else "a number"
-    ok = isinstance(value, int | np.integer) if integer else isinstance(value, int | float)
-    ok = ok and not isinstance(value, bool) and bool(np.isfinite(value))
-    if not ok or not (value >= minimum if or_equal else value > minimum):
-        raise ConfigError(f"{name} must be {kind} {'>=' if or_equal else '>'} {minimum:g}, got {value!r}")
 
 
 def demo_starts(shape: Shape) -> np.ndarray:
@@ -173,3 +155,44 @@ def require_fitted(fitted: bool, method: str) -> None:
     """Raise :class:`MethodError` if the method has not been fitted (or loaded)."""
     if not fitted:
         raise MethodError(f"{method} is not fitted: call fit(shape) or load a trained module first")
+
+
+class BlendedMethod(Method):
+    """What DMP, ProMP and TP-GMM share: the start kernel's data, fitted and used at ``reset``.
+
+    A subclass has a ``blend_width`` hyper-parameter and the fitted attributes ``durations``
+    (``T_j``, (J,) [s]), ``starts`` (the demonstrations' starts relative to their ends, (J, 2)
+    [mm]) and ``width`` (``σ`` [mm]), set by :meth:`_fit_blend`.
+    """
+
+    blend_width: float
+
+    def _init_blend(self) -> None:
+        """Mark the start kernel's data as not fitted and no batch as started."""
+        self.durations: np.ndarray | None = None
+        self.starts: np.ndarray | None = None
+        self.width = float("nan")
+        self._batch: Batch | None = None
+
+    def _fit_blend(self, shape: Shape) -> np.ndarray:
+        """Fit ``starts``, ``durations`` and ``width`` to ``shape``; returns the start regions (J,)."""
+        self.starts = demo_starts(shape)
+        regions = start_regions(self.starts, shape.span)
+        self.width = self.blend_width * kernel_width(self.starts, regions)
+        self.durations = np.array([d.duration for d in shape.demos])
+        return regions
+
+    def _start_batch(self, start: np.ndarray, target: np.ndarray, fitted: bool) -> tuple[Batch, np.ndarray]:
+        """Check and start a batch of K motions: the :class:`Batch` and the weights ``β``, (K, J).
+
+        Args:
+            start: the motions' starts, (K, 2) [mm].
+            target: their targets, (K, 2) [mm].
+            fitted: whether the method's own parameters are fitted (or loaded).
+
+        Raises:
+            MethodError: the method is not fitted, or the arrays are not (K, 2).
+        """
+        require_fitted(fitted, self.name)
+        batch = Batch(self.name, start, target)
+        return batch, blend_weights(self.starts, batch.start - target, self.width)

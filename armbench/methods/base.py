@@ -18,7 +18,9 @@ from __future__ import annotations
 import importlib
 import inspect
 import json
-from collections.abc import Callable
+import numbers
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -30,6 +32,8 @@ from armbench.errors import ConfigError, MethodError, UnknownNameError
 __all__ = [
     "Method",
     "MethodLike",
+    "Positive",
+    "check_positive",
     "get_method",
     "list_methods",
     "load_method",
@@ -53,20 +57,106 @@ class MethodLike(Protocol):
     def velocity(self, x: np.ndarray, target: np.ndarray, t: float) -> np.ndarray: ...
 
 
+def check_positive(
+    name: str,
+    value: Any,
+    *,
+    integer: bool = False,
+    minimum: float = 0.0,
+    or_equal: bool = False,
+    none_ok: bool = False,
+) -> None:
+    """Raise :class:`ConfigError` unless ``value`` is a number above ``minimum`` (an int if asked).
+
+    Python and numpy numbers both count; ``bool``, NaN and infinities do not.
+
+    Args:
+        name: the hyper-parameter, for the message.
+        value: its value.
+        integer: it must be an integer.
+        minimum: the bound.
+        or_equal: ``value == minimum`` is allowed too.
+        none_ok: the message says that ``None`` is allowed too (the caller lets ``None`` through).
+    """
+    kind = "an integer" if integer else "a number"
+    ok = isinstance(value, numbers.Integral if integer else numbers.Real) and not isinstance(value, bool)
+    ok = ok and bool(np.isfinite(value))
+    if not ok or not (value >= minimum if or_equal else value > minimum):
+        alternative = " (or None)" if none_ok else ""
+        raise ConfigError(
+            f"{name} must be {kind} {'>=' if or_equal else '>'} {minimum:g}{alternative}, got {value!r}"
+        )
+
+
+@dataclass(frozen=True)
+class Positive:
+    """The range of a numeric hyper-parameter: above ``minimum`` (see :func:`check_positive`).
+
+    Attributes:
+        minimum: the bound.
+        or_equal: the bound itself is allowed.
+        integer: the value must be an integer.
+        store: ``int`` or ``float`` to store the value converted, so that :meth:`Method.get_params`
+            gives one type whatever number was passed; ``None`` stores it as given.
+    """
+
+    minimum: float = 0.0
+    or_equal: bool = False
+    integer: bool = False
+    store: type | None = None
+
+
 class Method:
     """Base class for armbench's own methods (a user's method need not derive from it).
 
     Subclasses declare their hyper-parameters as keyword arguments of ``__init__`` with defaults,
-    store them as attributes of the same name, keep fitted parameters in attributes listed in
-    ``state_keys``, and implement :meth:`fit`, :meth:`reset` and :meth:`velocity`.
+    store them as attributes of the same name (:meth:`_store_hyperparameters` does, checking the
+    ranges in ``bounds``), keep fitted parameters in attributes listed in ``state_keys``, and
+    implement :meth:`fit`, :meth:`reset` and :meth:`velocity`.
 
     Attributes:
         name: the registry name.
         state_keys: attributes holding the fitted parameters (numpy arrays or JSON values).
+        bounds: the range of each numeric hyper-parameter that has one. A hyper-parameter whose
+            default is ``None`` may also be ``None``.
     """
 
     name: ClassVar[str] = ""
     state_keys: ClassVar[tuple[str, ...]] = ()
+    bounds: ClassVar[Mapping[str, Positive]] = {}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "__init__" in cls.__dict__:  # a class without a constructor of its own may share bounds
+            unknown = set(cls.bounds) - set(cls.hyperparameters())
+            if unknown:
+                names = ", ".join(sorted(unknown))
+                raise TypeError(f"{cls.__name__}.bounds names no hyper-parameter: {names}")
+
+    def _store_hyperparameters(self, values: Mapping[str, Any]) -> None:
+        """Check the constructor's keyword arguments against ``bounds`` and store them.
+
+        Each becomes an attribute of the same name, which :meth:`get_params` reads back. Call it
+        first in ``__init__``, as ``self._store_hyperparameters(locals())``.
+
+        Raises:
+            ConfigError: a value is out of its range; the message names the hyper-parameter.
+        """
+        for name, default in self.hyperparameters().items():
+            value = values[name]
+            bound = self.bounds.get(name)
+            if bound is not None and not (value is None and default is None):
+                check_positive(
+                    name,
+                    value,
+                    integer=bound.integer,
+                    minimum=bound.minimum,
+                    or_equal=bound.or_equal,
+                    none_ok=default is None,
+                )
+                if bound.store is not None:
+                    value = bound.store(value)
+            setattr(self, name, value)
 
     def fit(self, shape: Shape) -> Method:
         raise NotImplementedError

@@ -47,19 +47,20 @@ demonstration's duration, SPEC §4.3):
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 from scipy.optimize import minimize
 
 from armbench.data import Shape
-from armbench.errors import ConfigError, MethodError
-from armbench.methods.base import Method, register
+from armbench.methods._numerics import ordered_sum
+from armbench.methods.base import Positive, register
 from armbench.methods.gmm import (
-    GMM,
-    Regressor,
-    fit_velocity_gmm,
+    MIXTURE_BOUNDS,
+    STABLE_BOUNDS,
+    MixtureVelocity,
     kmeans_pp,
-    near_target_rate,
-    training_data,
+    near_target_pull,
 )
 
 #: ``w̄``, the paper's small reward for compliant samples in the energy's cost.
@@ -72,7 +73,7 @@ MU_BOUND = 1.5
 
 
 @register("clfdm")
-class CLFDM(Method):
+class CLFDM(MixtureVelocity):
     """GMR corrected online by a learned control Lyapunov function (WSAQF).
 
     Args:
@@ -115,6 +116,13 @@ class CLFDM(Method):
         "target_rate_",
         "target_radius_",
     )
+    bounds: ClassVar[dict[str, Positive]] = {
+        **MIXTURE_BOUNDS,
+        **STABLE_BOUNDS,
+        "n_asym": Positive(or_equal=True, store=int),
+        "rho0": Positive(store=float),
+        "kappa0": Positive(store=float),
+    }
 
     def __init__(
         self,
@@ -131,62 +139,23 @@ class CLFDM(Method):
         target_radius: float | None = None,
         max_iter: int = 500,
     ) -> None:
-        if n_components < 1:
-            raise ConfigError(f"n_components must be at least 1, got {n_components}")
-        if subsample < 1:
-            raise ConfigError(f"subsample must be a positive integer, got {subsample}")
-        if max_iter < 1:
-            raise ConfigError(f"max_iter must be at least 1, got {max_iter}")
-        if n_asym < 0:
-            raise ConfigError(f"n_asym must be non-negative, got {n_asym}")
-        if not reg >= 0:
-            raise ConfigError(f"reg must be non-negative, got {reg}")
-        if not rest_weight >= 0:
-            raise ConfigError(f"rest_weight must be non-negative, got {rest_weight}")
-        if not min_rate > 0:
-            raise ConfigError(f"min_rate must be positive, got {min_rate}")
-        for name, value in (
-            ("rho0", rho0),
-            ("kappa0", kappa0),
-            ("target_rate", target_rate),
-            ("target_radius", target_radius),
-        ):
-            if value is not None and not value > 0:
-                raise ConfigError(f"{name} must be positive (or None for automatic), got {value}")
-        self.n_components = int(n_components)
-        self.n_asym = int(n_asym)
-        self.reg = float(reg)
-        self.seed = int(seed)
-        self.subsample = int(subsample)
-        self.rest_weight = float(rest_weight)
-        self.rho0 = None if rho0 is None else float(rho0)
-        self.kappa0 = None if kappa0 is None else float(kappa0)
-        self.target_rate = None if target_rate is None else float(target_rate)
-        self.min_rate = float(min_rate)
-        self.target_radius = None if target_radius is None else float(target_radius)
-        self.max_iter = int(max_iter)
-        self.priors = self.means = self.covs = self.bias = None
+        self._store_hyperparameters(locals())
+        self._init_mixture()
+        self.bias = None
         self.P0 = self.P = self.mu = None
         self.rho0_ = self.kappa0_ = self.target_rate_ = self.target_radius_ = float("nan")
-        self._regressor: Regressor | None = None
+        self._energy: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # _energy_columns
 
     # ------------------------------------------------------------------ learning
     def fit(self, shape: Shape) -> CLFDM:
-        e, v = training_data(shape, self.subsample)
-        rng = np.random.default_rng(self.seed)
-        gmm = fit_velocity_gmm(e, v, self.n_components, rng, self.reg, self.rest_weight)
-        self.priors, self.means, self.covs = gmm.priors, gmm.means, gmm.covs
-        self._regressor = None
+        e, v, rng = self._fit_mixture(shape)
         self.bias = self._gmr()(np.zeros((1, 2)))[0]
         self.P0, self.P, self.mu = learn_energy(e, v, self.n_asym, rng, self.max_iter)
         starts = np.array([d.start - shape.target for d in shape.demos])
         norm = float(np.mean(energy(starts, self.P0, self.P, self.mu)))
         self.P0, self.P = self.P0 / norm, self.P / np.sqrt(norm)
-        r0 = self.target_radius if self.target_radius is not None else 0.1 * shape.span
-        self.target_radius_ = float(r0)
-        self.target_rate_ = float(
-            self.target_rate if self.target_rate is not None else near_target_rate(shape, r0)
-        )
+        self._energy = None
+        self.target_rate_, self.target_radius_ = near_target_pull(shape, self.target_rate, self.target_radius)
         self.rho0_ = float(self.rho0 if self.rho0 is not None else 0.1 / shape.mean_duration)
         scale = float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
         self.kappa0_ = float(self.kappa0 if self.kappa0 is not None else 1.0 / scale**2)
@@ -206,22 +175,22 @@ class CLFDM(Method):
         rate = self.min_rate + self.target_rate_ * np.exp(-0.5 * r2 / self.target_radius_**2)
         return np.maximum(paper, rate * np.sum(e * g, axis=1))
 
-    def _gmr(self) -> Regressor:
-        if self._regressor is None:
-            if self.priors is None:
-                raise MethodError("clfdm velocity() called before fit(shape)")
-            gmm = GMM(np.asarray(self.priors), np.asarray(self.means), np.asarray(self.covs))
-            self._regressor = Regressor.from_gmm(gmm, n_in=2)
-        return self._regressor
-
     def velocity(self, x: np.ndarray, target: np.ndarray, t: float) -> np.ndarray:
+        gmr = self._gmr()
+        if self._energy is None:
+            self._energy = _energy_columns(self.P0, self.P, self.mu)
         e = np.asarray(x, dtype=float) - target
-        r2 = np.sum(e * e, axis=1)  # (N,)
-        u = self._gmr()(e) - np.exp(-0.5 * r2 / self.target_radius_**2)[:, None] * self.bias
-        g = energy_gradient(e, self.P0, self.P, self.mu)  # (N, 2)
-        rho = self.margin(e, g)
-        excess = np.sum(g * u, axis=1) + rho  # V̇ + ρ before the correction
-        g2 = np.sum(g * g, axis=1)
+        et = e.T
+        r2 = et[0] * et[0] + et[1] * et[1]  # (N,)
+        near = np.exp(-0.5 * r2 / self.target_radius_**2)
+        u = gmr(e) - near[:, None] * self.bias
+        g = _gradient(et, *self._energy).T  # (N, 2)
+        # the margin ρ(e), as in margin(), sharing the near-target factor
+        paper = self.rho0_ * (1.0 - np.exp(-self.kappa0_ * r2))
+        rate = self.min_rate + self.target_rate_ * near
+        rho = np.maximum(paper, rate * (e[:, 0] * g[:, 0] + e[:, 1] * g[:, 1]))
+        excess = g[:, 0] * u[:, 0] + g[:, 1] * u[:, 1] + rho  # V̇ + ρ before the correction
+        g2 = g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1]
         fix = (excess > 0) & (g2 > 0)
         step = np.where(fix, excess / np.where(g2 > 0, g2, 1.0), 0.0)
         return u - step[:, None] * g
@@ -240,11 +209,30 @@ def energy_gradient(e: np.ndarray, P0: np.ndarray, P: np.ndarray, mu: np.ndarray
 
     ``∇V = 2P₀e + Σ_l 2 max(s_l, 0) P_l (2e − μ_l)`` with ``s_l = eᵀP_l(e − μ_l)``.
     """
-    s = _asym(e, P, mu)  # (N, L)
-    w = 2.0 * e[:, None, :] - mu[None]  # (N, L, 2)
-    Pw = np.sum(P[None] * w[:, :, None, :], axis=-1)  # (N, L, 2)
-    g = 2.0 * np.sum(P0[None] * e[:, None, :], axis=-1)
-    return g + 2.0 * np.sum(np.maximum(s, 0.0)[:, :, None] * Pw, axis=1)
+    return _gradient(np.asarray(e, dtype=float).T, *_energy_columns(P0, P, mu)).T
+
+
+def _energy_columns(
+    P0: np.ndarray, P: np.ndarray, mu: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``P₀`` (2, 2), ``P_l`` as (2, 2, L, 1) and ``μ_l`` as (2, L, 1), the layout of :func:`_gradient`."""
+    P = np.asarray(P, dtype=float)
+    mu = np.asarray(mu, dtype=float)
+    return np.asarray(P0, dtype=float), P.transpose(1, 2, 0)[..., None].copy(), mu.T[:, :, None].copy()
+
+
+def _gradient(et: np.ndarray, P0: np.ndarray, Pc: np.ndarray, muc: np.ndarray) -> np.ndarray:
+    """``∇V`` at points et (2, N), shape (2, N); the parameters from :func:`_energy_columns`.
+
+    Elementwise over the points, the terms ``l`` added in order (see :func:`ordered_sum`).
+    """
+    g = 2.0 * (P0[:, :1] * et[0] + P0[:, 1:] * et[1])  # 2P₀e
+    if Pc.shape[2] == 0:
+        return g
+    e = et[:, None, :]  # (2, 1, N)
+    s = ordered_sum(e * ordered_sum(Pc * (e - muc)[None], axis=1), axis=0)  # (L, N): eᵀP_l(e − μ_l)
+    Pw = ordered_sum(Pc * (2.0 * e - muc)[None], axis=1)  # (2, L, N): P_l (2e − μ_l)
+    return g + 2.0 * ordered_sum(np.maximum(s, 0.0) * Pw, axis=1)
 
 
 def _asym(e: np.ndarray, P: np.ndarray, mu: np.ndarray) -> np.ndarray:

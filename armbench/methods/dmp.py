@@ -36,27 +36,20 @@ becomes the critically damped spring ``τ v̇ = K (g − x) − D v`` and settle
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
 from armbench.data import Shape, Trajectory
-from armbench.methods._blend import (
-    Batch,
-    blend_weights,
-    check_positive,
-    demo_starts,
-    kernel_width,
-    require_batch,
-    require_fitted,
-    start_regions,
-)
-from armbench.methods.base import Method, register
+from armbench.methods._blend import BlendedMethod, require_batch
+from armbench.methods._numerics import exp_floored
+from armbench.methods.base import Positive, register
 
 __all__ = ["DMP"]
 
 
 @register("dmp")
-class DMP(Method):
+class DMP(BlendedMethod):
     """Dynamic movement primitive, one per demonstration, blended by start.
 
     Args:
@@ -80,6 +73,15 @@ class DMP(Method):
     """
 
     state_keys = ("weights", "durations", "starts", "width")
+    bounds: ClassVar[dict[str, Positive]] = {
+        "n_basis": Positive(minimum=1, integer=True),
+        "stiffness": Positive(),
+        "damping": Positive(),
+        "alpha_s": Positive(),
+        "reg": Positive(or_equal=True),
+        "tail": Positive(or_equal=True),
+        "blend_width": Positive(),
+    }
 
     def __init__(
         self,
@@ -91,32 +93,16 @@ class DMP(Method):
         tail: float = 0.5,
         blend_width: float = 1.0,
     ) -> None:
-        check_positive("n_basis", n_basis, integer=True, minimum=1)
-        check_positive("stiffness", stiffness)
-        if damping is not None:
-            check_positive("damping", damping)
-        check_positive("alpha_s", alpha_s)
-        check_positive("reg", reg, or_equal=True)
-        check_positive("tail", tail, or_equal=True)
-        check_positive("blend_width", blend_width)
-        self.n_basis = n_basis
-        self.stiffness = stiffness
-        self.damping = damping
-        self.alpha_s = alpha_s
-        self.reg = reg
-        self.tail = tail
-        self.blend_width = blend_width
+        self._store_hyperparameters(locals())
         self.K = float(stiffness)
         self.D = 2.0 * math.sqrt(self.K) if damping is None else float(damping)
         i = np.arange(n_basis)
         self._c = np.exp(-alpha_s * i / max(n_basis - 1, 1))  # (B,) centres in s
         gaps = np.abs(np.diff(self._c)) if n_basis > 1 else np.array([1.0])
         self._h = 1.0 / np.append(gaps, gaps[-1]) ** 2  # (B,)
+        self._neg_h = -self._h
         self.weights: np.ndarray | None = None
-        self.durations: np.ndarray | None = None
-        self.starts: np.ndarray | None = None
-        self.width = float("nan")
-        self._batch: Batch | None = None
+        self._init_blend()
 
     # ------------------------------------------------------------------ the model
     def _features(self, s: np.ndarray) -> np.ndarray:
@@ -126,7 +112,7 @@ class DMP(Method):
 
     def fit(self, shape: Shape) -> DMP:
         """Learn one forcing term per demonstration of ``shape``."""
-        weights, durations = [], []
+        weights = []
         for demo in shape.demos:
             tau = demo.duration
             t, x, xd, xdd = _with_rest_tail(demo, self.tail)
@@ -138,21 +124,17 @@ class DMP(Method):
             A = Phi.T @ Phi
             lam = self.reg * np.trace(A) / self.n_basis
             weights.append(np.linalg.solve(A + lam * np.eye(self.n_basis), Phi.T @ f))
-            durations.append(tau)
         self.weights = np.array(weights)
-        self.durations = np.array(durations)
-        self.starts = demo_starts(shape)
-        self.width = self.blend_width * kernel_width(self.starts, start_regions(self.starts, shape.span))
+        self._fit_blend(shape)
         return self
 
     # ------------------------------------------------------------------ reproduction
     def reset(self, start: np.ndarray, target: np.ndarray) -> None:
         """Start K motions: blend the demonstrations' DMPs for each start, phase 1, at rest."""
-        require_fitted(self.weights is not None, "dmp")
-        batch = Batch("dmp", start, target)
-        beta = blend_weights(self.starts, batch.start - target, self.width)  # (K, J)
-        self._w = np.einsum("kj,jbd->kbd", beta, self.weights)  # (K, B, 2)
+        batch, beta = self._start_batch(start, target, self.weights is not None)  # β: (K, J)
+        self._w = np.ascontiguousarray(np.einsum("kj,jbd->kdb", beta, self.weights))  # (K, 2, B)
         self._tau = beta @ self.durations  # (K,)
+        self._tau_col = self._tau[:, None]  # (K, 1)
         self._x0 = batch.start.copy()  # (K, 2)
         self._s = np.ones(batch.K)
         self._v = np.zeros((batch.K, 2))
@@ -161,10 +143,16 @@ class DMP(Method):
     def velocity(self, x: np.ndarray, target: np.ndarray, t: float) -> np.ndarray:
         """Advance phase and internal velocity to ``t`` and return ``ẋ = v / τ``, (K, 2) [mm/s]."""
         x, g, h = require_batch(self._batch, "dmp").step(x, target, t)
-        tau = self._tau[:, None]  # (K, 1)
+        tau = self._tau_col
         self._s = self._s * np.exp(-self.alpha_s * h / self._tau)
         s = self._s[:, None]
-        f = np.einsum("kb,kbd->kd", self._features(self._s), self._w)  # (K, 2)
+        # f(s) = s Σ ψ_i w_i / Σ ψ_i, as _features but normalized after the sum
+        arg = s - self._c
+        arg *= arg
+        arg *= self._neg_h
+        psi = exp_floored(arg)  # (K, B)
+        f = np.einsum("kb,kdb->kd", psi, self._w)
+        f *= s / np.maximum(psi.sum(axis=1, keepdims=True), 1e-300)
         vdot = self.K * (g - x) - self.D * self._v - self.K * (g - self._x0) * s + self.K * f
         self._v = self._v + h * vdot / tau
         return self._v / tau

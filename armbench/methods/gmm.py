@@ -21,20 +21,27 @@ asked one at a time, to the bit.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from armbench.data import Shape
-from armbench.errors import ConfigError
+from armbench.errors import ConfigError, MethodError
+from armbench.methods._numerics import exp_floored, ordered_sum
+from armbench.methods.base import Method, Positive
 
 __all__ = [
     "ARRIVAL_DISTANCE",
     "GMM",
+    "MIXTURE_BOUNDS",
+    "STABLE_BOUNDS",
+    "MixtureVelocity",
     "Regressor",
     "fit_gmm",
     "fit_velocity_gmm",
     "kmeans_pp",
     "log_gaussian",
+    "near_target_pull",
     "near_target_rate",
     "responsibilities",
     "training_data",
@@ -227,7 +234,9 @@ class Regressor:
     """A mixture of linear models gated by Gaussian responsibilities: ``Σ_k h_k(x) (A_k x + b_k)``.
 
     Built from a mixture over ``[x; y]`` with :meth:`from_gmm` it is GMR, ``E[y | x]``; SEDS builds
-    it from its own ``A_k`` with ``b_k = 0``. The per-component terms are computed once here.
+    it from its own ``A_k`` with ``b_k = 0``. The per-component terms are computed once here, laid
+    out with the components first and the queries last (every per-query array is ``(…, K, N)``),
+    so that each step of a query is one elementwise operation over all components and queries.
 
     Args:
         priors: ``π``, shape (K,).
@@ -250,6 +259,13 @@ class Regressor:
         self.A = np.asarray(A, dtype=float)
         self.b = np.asarray(b, dtype=float)
         self._chol_inv, self._logdet = _cholesky_parts(np.asarray(covs, dtype=float))
+        n_in = self.means.shape[1]
+        # query-side constants, each (…, K, 1) to broadcast against (…, K, N)
+        self._mu = self.means.T[:, :, None].copy()  # (I, K, 1)
+        self._cinv = self._chol_inv.transpose(1, 2, 0)[..., None].copy()  # (I, I, K, 1): C⁻¹ rows
+        self._log_norm = (self.log_priors - 0.5 * (self._logdet + n_in * _LOG_2PI))[:, None]  # (K, 1)
+        self._A = self.A.transpose(1, 2, 0)[..., None].copy()  # (O, I, K, 1)
+        self._b = self.b.T[:, :, None].copy() if np.any(self.b) else None  # (O, K, 1); None: b = 0
 
     @classmethod
     def from_gmm(cls, gmm: GMM, n_in: int) -> Regressor:
@@ -260,17 +276,40 @@ class Regressor:
         b = gmm.means[:, o] - np.sum(A * gmm.means[:, None, i], axis=-1)  # (K, O)
         return cls(gmm.priors, gmm.means[:, i], s_ii, A, b)
 
+    def _unnormalized_weights(self, xt: np.ndarray) -> np.ndarray:
+        """``π_k N(x; μ_k, Σ_k)`` up to a common factor per query, (K, N), for queries xt (I, N).
+
+        Shifted by the largest log weight of each query (log-sum-exp), so no column underflows;
+        weights below ``exp(EXP_FLOOR)`` of the largest are raised to it (see :func:`exp_floored`),
+        which changes no regression.
+        """
+        d = xt[:, None, :] - self._mu  # (I, K, N)
+        z = ordered_sum(self._cinv * d[None], axis=1)  # (I, K, N): C⁻¹ (x − μ)
+        log_w = self._log_norm - 0.5 * ordered_sum(z * z, axis=0)  # (K, N)
+        log_w -= log_w.max(axis=0)
+        return exp_floored(log_w)
+
     def weights(self, x: np.ndarray) -> np.ndarray:
-        """``h_k(x)``, shape (N, K), for queries x of shape (N, I)."""
-        log_w = _log_gaussian(x, self.means, self._chol_inv, self._logdet)
+        """``h_k(x)``, shape (N, K), for queries x of shape (N, I).
+
+        :meth:`__call__` computes them its own way (see :meth:`_unnormalized_weights`).
+        """
+        log_w = _log_gaussian(np.asarray(x, dtype=float), self.means, self._chol_inv, self._logdet)
         return _normalize_log(log_w + self.log_priors[None])[0]
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """The regression at queries x of shape (N, I); returns shape (N, O)."""
-        x = np.asarray(x, dtype=float)
-        h = self.weights(x)  # (N, K)
-        y = self.b[None] + np.sum(self.A[None] * x[:, None, None, :], axis=-1)  # (N, K, O)
-        return np.sum(h[:, :, None] * y, axis=1)
+        xt = np.asarray(x, dtype=float).T  # (I, N)
+        w = self._unnormalized_weights(xt)  # (K, N)
+        n_out = self._A.shape[0]
+        terms = np.empty((n_out + 1, *w.shape))  # w_k (A_k x + b_k) for each output, and w_k
+        terms[:n_out] = ordered_sum(self._A * xt[None, :, None, :], axis=1)
+        if self._b is not None:
+            terms[:n_out] += self._b
+        terms[:n_out] *= w
+        terms[n_out] = w
+        total = ordered_sum(terms, axis=1)  # (O + 1, N)
+        return (total[:n_out] / total[n_out]).T.copy()
 
 
 # --------------------------------------------------------------------------- shared by the methods
@@ -320,6 +359,19 @@ def near_target_rate(shape: Shape, radius: float) -> float:
     return float(np.log(ratio) / (np.exp(-0.5) * t_min))
 
 
+def near_target_pull(shape: Shape, rate: float | None, radius: float | None) -> tuple[float, float]:
+    """``c₀`` [1/s] and ``r₀`` [mm] of SEDS's and CLF-DM's near-target attraction.
+
+    Args:
+        shape: the shape.
+        rate: ``c₀``, or ``None`` for :func:`near_target_rate` at ``r₀``.
+        radius: ``r₀``, or ``None`` for 10 % of the span.
+    """
+    r0 = radius if radius is not None else 0.1 * shape.span
+    c0 = rate if rate is not None else near_target_rate(shape, r0)
+    return float(c0), float(r0)
+
+
 def fit_velocity_gmm(
     e: np.ndarray,
     v: np.ndarray,
@@ -348,3 +400,64 @@ def fit_velocity_gmm(
     n_rest = round(rest_weight * len(e))
     data = np.vstack([np.hstack([e, v]), np.zeros((n_rest, 2 * e.shape[1]))])
     return fit_gmm(data, n_components, rng, reg=reg)
+
+
+#: The ranges of the hyper-parameters of the velocity mixture (:class:`MixtureVelocity`).
+MIXTURE_BOUNDS: dict[str, Positive] = {
+    "n_components": Positive(minimum=1, or_equal=True, store=int),
+    "reg": Positive(or_equal=True, store=float),
+    "seed": Positive(or_equal=True, store=int),
+    "subsample": Positive(minimum=1, or_equal=True, store=int),
+    "rest_weight": Positive(or_equal=True, store=float),
+}
+
+#: The ranges of the hyper-parameters SEDS and CLF-DM share beyond the mixture's: the guaranteed
+#: rates ``ε``, ``c₀`` and reach ``r₀``, and the optimizer's iterations.
+STABLE_BOUNDS: dict[str, Positive] = {
+    "min_rate": Positive(store=float),
+    "target_rate": Positive(store=float),
+    "target_radius": Positive(store=float),
+    "max_iter": Positive(minimum=1, or_equal=True, store=int),
+}
+
+
+class MixtureVelocity(Method):
+    """What GMR and CLF-DM share: the mixture over ``[e; ė]`` and its regression ``e → ė``.
+
+    A subclass has the hyper-parameters of :data:`MIXTURE_BOUNDS` (``n_components``, ``reg``,
+    ``seed``, ``subsample``, ``rest_weight``: see :class:`armbench.methods.gmr.GMR`) and the
+    fitted ``priors``, ``means`` and ``covs``, set by :meth:`_fit_mixture`.
+    """
+
+    bounds: ClassVar[dict[str, Positive]] = MIXTURE_BOUNDS
+    n_components: int
+    reg: float
+    seed: int
+    subsample: int
+    rest_weight: float
+
+    def _init_mixture(self) -> None:
+        """Mark the mixture as not fitted."""
+        self.priors = self.means = self.covs = None
+        self._regressor: Regressor | None = None
+
+    def _fit_mixture(self, shape: Shape) -> tuple[np.ndarray, np.ndarray, np.random.Generator]:
+        """Fit the mixture to ``shape``; returns the training data ``e``, ``ė`` and the generator.
+
+        The generator, seeded by ``seed``, has drawn EM's initialization; the subclass may draw on.
+        """
+        e, v = training_data(shape, self.subsample)
+        rng = np.random.default_rng(self.seed)
+        gmm = fit_velocity_gmm(e, v, self.n_components, rng, self.reg, self.rest_weight)
+        self.priors, self.means, self.covs = gmm.priors, gmm.means, gmm.covs
+        self._regressor = None
+        return e, v, rng
+
+    def _gmr(self) -> Regressor:
+        """The regression ``e → ė`` of the fitted (or loaded) mixture, built on first use."""
+        if self._regressor is None:
+            if self.priors is None:
+                raise MethodError(f"{self.name} velocity() called before fit(shape)")
+            gmm = GMM(np.asarray(self.priors), np.asarray(self.means), np.asarray(self.covs))
+            self._regressor = Regressor.from_gmm(gmm, n_in=2)
+        return self._regressor

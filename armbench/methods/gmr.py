@@ -18,13 +18,12 @@ from __future__ import annotations
 import numpy as np
 
 from armbench.data import Shape
-from armbench.errors import ConfigError, MethodError
-from armbench.methods.base import Method, register
-from armbench.methods.gmm import GMM, Regressor, fit_velocity_gmm, training_data
+from armbench.methods.base import register
+from armbench.methods.gmm import MixtureVelocity
 
 
 @register("gmr")
-class GMR(Method):
+class GMR(MixtureVelocity):
     """Gaussian mixture regression ``e → ė``.
 
     Args:
@@ -52,37 +51,12 @@ class GMR(Method):
         subsample: int = 5,
         rest_weight: float = 0.03,
     ) -> None:
-        if n_components < 1:
-            raise ConfigError(f"n_components must be at least 1, got {n_components}")
-        if subsample < 1:
-            raise ConfigError(f"subsample must be a positive integer, got {subsample}")
-        if not reg >= 0:
-            raise ConfigError(f"reg must be non-negative, got {reg}")
-        if not rest_weight >= 0:
-            raise ConfigError(f"rest_weight must be non-negative, got {rest_weight}")
-        self.n_components = int(n_components)
-        self.reg = float(reg)
-        self.seed = int(seed)
-        self.subsample = int(subsample)
-        self.rest_weight = float(rest_weight)
-        self.priors = self.means = self.covs = None
-        self._regressor: Regressor | None = None
+        self._store_hyperparameters(locals())
+        self._init_mixture()
 
     def fit(self, shape: Shape) -> GMR:
-        e, v = training_data(shape, self.subsample)
-        rng = np.random.default_rng(self.seed)
-        gmm = fit_velocity_gmm(e, v, self.n_components, rng, self.reg, self.rest_weight)
-        self.priors, self.means, self.covs = gmm.priors, gmm.means, gmm.covs
-        self._regressor = None
+        self._fit_mixture(shape)
         return self
-
-    def _gmr(self) -> Regressor:
-        if self._regressor is None:
-            if self.priors is None:
-                raise MethodError("gmr velocity() called before fit(shape)")
-            gmm = GMM(np.asarray(self.priors), np.asarray(self.means), np.asarray(self.covs))
-            self._regressor = Regressor.from_gmm(gmm, n_in=2)
-        return self._regressor
 
     def velocity(self, x: np.ndarray, target: np.ndarray, t: float) -> np.ndarray:
         return self._gmr()(np.asarray(x, dtype=float) - target)

@@ -6,10 +6,12 @@ follow the demonstrations better. Globally exponentially stable at the target.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from armbench.data import Shape
-from armbench.methods.base import Method, register
+from armbench.methods.base import Method, Positive, register
 
 
 @register("linear")
@@ -24,11 +26,10 @@ class Linear(Method):
     """
 
     state_keys = ("k",)
+    bounds: ClassVar[dict[str, Positive]] = {"gain": Positive()}
 
     def __init__(self, gain: float | None = None) -> None:
-        if gain is not None and not gain > 0:
-            raise ValueError(f"gain must be positive, got {gain}")
-        self.gain = gain
+        self._store_hyperparameters(locals())
         self.k = float(gain) if gain is not None else float("nan")
 
     def fit(self, shape: Shape) -> Linear:

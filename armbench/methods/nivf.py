@@ -46,13 +46,13 @@ starts farther than ``region · s`` from the target have no guarantee.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from armbench.data import Shape
 from armbench.errors import ConfigError, MethodError
-from armbench.methods.base import Method, register
+from armbench.methods.base import Method, Positive, register
 
 __all__ = ["LYAPUNOV_CANDIDATES", "QP_SOLVERS", "NiVF", "default_qp_solver", "fit_quadratic_candidate"]
 
@@ -159,6 +159,18 @@ class NiVF(Method):
     """
 
     state_keys = ("W_in", "b", "W_out", "P", "scale", "rate", "rate_target", "fit_info")
+    bounds: ClassVar[dict[str, Positive]] = {
+        "n_hidden": Positive(minimum=2, or_equal=True, store=int),
+        "reg": Positive(or_equal=True, store=float),
+        "delta": Positive(store=float),
+        "delta_target": Positive(store=float),
+        "target_radius": Positive(store=float),
+        "region": Positive(minimum=1, or_equal=True, store=float),
+        "n_constraints": Positive(minimum=8, or_equal=True, store=int),
+        "n_train": Positive(minimum=8, or_equal=True, store=int),
+        "refine_rounds": Positive(or_equal=True, store=int),
+        "seed": Positive(or_equal=True, store=int),
+    }
 
     def __init__(
         self,
@@ -178,38 +190,14 @@ class NiVF(Method):
     ) -> None:
         if lyapunov not in LYAPUNOV_CANDIDATES:
             raise ConfigError(f"unknown lyapunov {lyapunov!r}; valid: {', '.join(LYAPUNOV_CANDIDATES)}")
-        if int(n_hidden) < 2:
-            raise ConfigError(f"n_hidden must be at least 2, got {n_hidden}")
-        if not reg >= 0:
-            raise ConfigError(f"reg must be non-negative, got {reg}")
-        if delta is not None and not delta > 0:
-            raise ConfigError(f"delta must be positive [1/s] or None (from the data), got {delta}")
-        if not delta_target > 0:
-            raise ConfigError(f"delta_target must be positive [1/s], got {delta_target}")
-        if not target_radius > 0:
-            raise ConfigError(f"target_radius must be positive, got {target_radius}")
-        if not region >= 1.0:
-            raise ConfigError(f"region must be at least 1 (the demonstrations' reach), got {region}")
-        if int(n_constraints) < 8 or int(n_train) < 8:
-            raise ConfigError("n_constraints and n_train must be at least 8")
-        slope = tuple(float(a) for a in slope)
-        if len(slope) != 2 or not 0 < slope[0] <= slope[1]:
-            raise ConfigError(f"slope must be (a_min, a_max) with 0 < a_min <= a_max, got {slope}")
-        if int(refine_rounds) < 0:
-            raise ConfigError(f"refine_rounds must be non-negative, got {refine_rounds}")
-        self.n_hidden = int(n_hidden)
-        self.reg = float(reg)
-        self.delta = None if delta is None else float(delta)
-        self.delta_target = float(delta_target)
-        self.target_radius = float(target_radius)
-        self.region = float(region)
-        self.n_constraints = int(n_constraints)
-        self.n_train = int(n_train)
-        self.slope = list(slope)
-        self.refine_rounds = int(refine_rounds)
-        self.solver = solver
-        self.lyapunov = lyapunov
-        self.seed = int(seed)
+        try:
+            pair = [float(a) for a in slope]
+        except (TypeError, ValueError):
+            pair = []
+        if len(pair) != 2 or not 0 < pair[0] <= pair[1]:
+            raise ConfigError(f"slope must be (a_min, a_max) with 0 < a_min <= a_max, got {slope!r}")
+        self._store_hyperparameters(locals())
+        self.slope = pair
         self.W_in = np.zeros((0, 2))  # (R, 2), per unit of u
         self.b = np.zeros(0)  # (R,)
         self.W_out = np.zeros((2, 0))  # (2, R) [1/s]
@@ -218,6 +206,7 @@ class NiVF(Method):
         self.rate_target = float("nan")  # δ₀ [1/s] actually used
         self.P = np.eye(2)  # (2, 2), V(u) = uᵀPu
         self.fit_info: dict[str, Any] = {}
+        self._readout: tuple[np.ndarray, ...] | None = None  # velocity's constants (from W_in, b, W_out)
 
     # ------------------------------------------------------------------------------- network
     def _hidden(self, u: np.ndarray) -> np.ndarray:
@@ -233,7 +222,13 @@ class NiVF(Method):
         if not self.W_out.size:
             raise MethodError("NiVF.velocity called before fit")
         e = np.asarray(x, dtype=float) - np.asarray(target, dtype=float)  # (K, 2)
-        return self.scale * self._field(e / self.scale)
+        if self._readout is None:
+            # 2 W_inᵀ and 2 b (doubling is exact), W_outᵀ as _field uses it
+            self._readout = (2.0 * self.W_in.T, 2.0 * self.b, self.W_out.T)
+        w2, b2, w_out = self._readout
+        a = (e / self.scale) @ w2  # 2 (W_in u + b), to the bit twice what _hidden takes tanh of
+        a += b2
+        return self.scale * (_tanh_of_half(a) @ w_out)
 
     # ------------------------------------------------------------------------------- fitting
     def _margin(self, u: np.ndarray) -> np.ndarray:
@@ -244,6 +239,7 @@ class NiVF(Method):
 
     def fit(self, shape: Shape) -> NiVF:
         """Learn ``W_out`` from the demonstrations of ``shape`` (deterministic)."""
+        self._readout = None
         target = shape.target
         pos = [d.pos - target for d in shape.demos]
         self.scale = s = float(max(np.linalg.norm(p, axis=1).max() for p in pos))
@@ -393,6 +389,21 @@ def fit_quadratic_candidate(U: np.ndarray, Y: np.ndarray, max_ratio: float = 5.0
             if cost < best - 1e-12:
                 best, best_P = cost, P
     return best_P
+
+
+def _tanh_of_half(a: np.ndarray) -> np.ndarray:
+    """``tanh(a / 2) = 1 − 2 / (exp(a) + 1)``, written over ``a``.
+
+    numpy's ``tanh`` costs four times its ``exp`` here (scalar libm). The identity agrees with it to
+    a few units of 10⁻¹⁶ (absolute; relative where ``|tanh| ≥ ½``), well below the rounding of the
+    readout's sum. ``a`` is clipped to ±80, where both are ±1 to the bit, so ``exp`` neither
+    overflows nor underflows.
+    """
+    np.clip(a, -80.0, 80.0, out=a)
+    np.exp(a, out=a)
+    a += 1.0
+    np.divide(2.0, a, out=a)
+    return np.subtract(1.0, a, out=a)
 
 
 def _unit(angle: np.ndarray) -> np.ndarray:

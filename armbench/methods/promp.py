@@ -36,20 +36,14 @@ variance-derived gains, in a first-order form that the benchmark's velocity inte
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from armbench.data import Shape, Trajectory
-from armbench.methods._blend import (
-    Batch,
-    blend_weights,
-    check_positive,
-    demo_starts,
-    kernel_width,
-    require_batch,
-    require_fitted,
-    start_regions,
-)
-from armbench.methods.base import Method, register
+from armbench.methods._blend import BlendedMethod, require_batch
+from armbench.methods._numerics import exp_floored
+from armbench.methods.base import Positive, register
 
 __all__ = ["ProMP"]
 
@@ -58,7 +52,7 @@ _GRID = np.linspace(0.0, 1.0, 201)
 
 
 @register("promp")
-class ProMP(Method):
+class ProMP(BlendedMethod):
     """Probabilistic movement primitive, blended by start, with a feedback controller.
 
     Args:
@@ -85,6 +79,17 @@ class ProMP(Method):
     """
 
     state_keys = ("weights", "durations", "starts", "width")
+    bounds: ClassVar[dict[str, Positive]] = {
+        "n_basis": Positive(minimum=1, integer=True),
+        "basis_width": Positive(),
+        "tail": Positive(or_equal=True),
+        "reg": Positive(),
+        "gain": Positive(),
+        "gain_ratio": Positive(minimum=1.0, or_equal=True),
+        "weight_std": Positive(),
+        "obs_std": Positive(),
+        "blend_width": Positive(),
+    }
 
     def __init__(
         self,
@@ -98,35 +103,12 @@ class ProMP(Method):
         obs_std: float = 0.01,
         blend_width: float = 1.0,
     ) -> None:
-        check_positive("n_basis", n_basis, integer=True, minimum=1)
-        for name, value in [
-            ("basis_width", basis_width),
-            ("reg", reg),
-            ("gain", gain),
-            ("weight_std", weight_std),
-            ("obs_std", obs_std),
-            ("blend_width", blend_width),
-        ]:
-            check_positive(name, value)
-        check_positive("gain_ratio", gain_ratio, minimum=1.0, or_equal=True)
-        check_positive("tail", tail, or_equal=True)
-        self.n_basis = n_basis
-        self.basis_width = basis_width
-        self.tail = tail
+        self._store_hyperparameters(locals())
         self._z_end = 1.0 + tail
-        self.reg = reg
-        self.gain = gain
-        self.gain_ratio = gain_ratio
-        self.weight_std = weight_std
-        self.obs_std = obs_std
-        self.blend_width = blend_width
         self._c = np.linspace(0.0, self._z_end, n_basis)  # (B,) centres
         self._sd = basis_width * self._z_end / (n_basis - 1)
         self.weights: np.ndarray | None = None
-        self.durations: np.ndarray | None = None
-        self.starts: np.ndarray | None = None
-        self.width = float("nan")
-        self._batch: Batch | None = None
+        self._init_blend()
 
     # ------------------------------------------------------------------ the model
     def _basis(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -147,9 +129,7 @@ class ProMP(Method):
             lam = self.reg * np.trace(A) / self.n_basis
             weights.append(np.linalg.solve(A + lam * np.eye(self.n_basis), Phi.T @ E))
         self.weights = np.array(weights)
-        self.durations = np.array([d.duration for d in shape.demos])
-        self.starts = demo_starts(shape)
-        self.width = self.blend_width * kernel_width(self.starts, start_regions(self.starts, shape.span))
+        self._fit_blend(shape)
         return self
 
     def _phase_data(self, demo: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -168,10 +148,8 @@ class ProMP(Method):
     # ------------------------------------------------------------------ reproduction
     def reset(self, start: np.ndarray, target: np.ndarray) -> None:
         """Start K motions: blend the demonstrations for each start and condition on start, target."""
-        require_fitted(self.weights is not None, "promp")
-        batch = Batch("promp", start, target)
+        batch, beta = self._start_batch(start, target, self.weights is not None)  # β: (K, J)
         B = self.n_basis
-        beta = blend_weights(self.starts, batch.start - target, self.width)  # (K, J)
         mu = np.einsum("kj,jbd->kdb", beta, self.weights)  # (K, 2, B)
         dev = self.weights.transpose(2, 0, 1)[None] - mu[:, :, None]  # (K, 2, J, B)
         weighted = beta[:, None, :, None] * dev
@@ -182,15 +160,46 @@ class ProMP(Method):
         S = Phi_s.T @ C_phi + self.obs_std**2 * np.eye(2)  # (K, 2, 2, 2)
         L = C_phi @ np.linalg.inv(S)  # (K, 2, B, 2), one column per via-point
         # μ_post = base + L[..., 0] · (x₀ − g)_d: linear in the target, kept in two parts
-        self._base = mu - (L @ (Phi_s.T @ mu[..., None]))[..., 0]  # (K, 2, B)
-        self._lift = L[..., 0]  # (K, 2, B)
-        self._cov = cov - L @ C_phi.swapaxes(-1, -2)  # (K, 2, B, B)
+        base = mu - (L @ (Phi_s.T @ mu[..., None]))[..., 0]  # (K, 2, B)
+        lift = L[..., 0]  # (K, 2, B)
+        cov = cov - L @ C_phi.swapaxes(-1, -2)  # (K, 2, B, B)
         phi_grid, _ = self._basis(_GRID * self._z_end)  # (G, B)
-        var = np.sum((phi_grid @ self._cov) * phi_grid, axis=(1, 3))  # (K, G)
+        var = np.sum((phi_grid @ cov) * phi_grid, axis=(1, 3))  # (K, G)
         self._var_mean = var.mean(axis=1)  # (K,)
         self._gain_end = self._gain(var[:, -1])  # (K,)
         self._tau = beta @ self.durations  # (K,)
+        self._t_end = self._z_end * self._tau  # (K,) [s]
+        # what velocity contracts the bases with: the weights' two parts, and Σ(z) by anti-diagonals
+        self._parts = np.ascontiguousarray(np.concatenate([base, lift], axis=1))  # (K, 4, B)
+        self._var_even, self._var_odd = self._variance_terms(cov[:, 0] + cov[:, 1])
         self._batch = batch
+
+    def _variance_terms(self, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Σ(z)`` as sums over ``2B − 1`` products of neighbouring bases, not ``B²``.
+
+        With evenly spaced Gaussian bases, ``ψ_a ψ_b`` is ``ψ_i²`` (if ``a + b = 2i``) or
+        ``ψ_i ψ_{i+1}`` (if ``a + b = 2i + 1``) times ``exp(−((a − b)² − [a − b odd]) κ)``,
+        ``κ = (c₁ − c₀)² / 4 sd²``. So ``Σ(z) S(z)² = Σ_a Σ_b ψ_a ψ_b Σ_ab`` (``S = Σ_a ψ_a``) is
+        ``Σ_i ψ_i² E_i + Σ_i ψ_i ψ_{i+1} O_i``, with ``E_i`` and ``O_i`` the sums of
+        ``Σ_ab exp(−((a − b)² − [a − b odd]) κ)`` over ``a + b = 2i`` and ``a + b = 2i + 1``,
+        computed here once per motion.
+
+        Args:
+            cov: ``Σ_w,x + Σ_w,y``, the conditioned weight covariances summed over the
+                dimensions, (K, B, B).
+
+        Returns:
+            ``E`` (K, B) and ``O`` (K, B − 1).
+        """
+        B = self.n_basis
+        i = np.arange(B)
+        gap, diagonal = i[:, None] - i[None, :], (i[:, None] + i[None, :]).ravel()
+        kappa = ((self._c[1] - self._c[0]) / self._sd) ** 2 / 4.0
+        scaled = (cov * np.exp(-(gap**2 - gap % 2) * kappa)).reshape(len(cov), B * B)
+        order = np.argsort(diagonal, kind="stable")  # entries grouped by a + b
+        first = np.searchsorted(diagonal[order], np.arange(2 * B - 1))
+        sums = np.add.reduceat(scaled[:, order], first, axis=1)  # (K, 2B − 1)
+        return np.ascontiguousarray(sums[:, 0::2]), np.ascontiguousarray(sums[:, 1::2])
 
     def _gain(self, var: np.ndarray) -> np.ndarray:
         """``k(z)`` from ``Σ(z)``, (K,) -> (K,) [1/s]."""
@@ -204,11 +213,23 @@ class ProMP(Method):
         x, g, _ = batch.step(x, target, t)
         e = x - g
         z = np.minimum(float(t) / self._tau, self._z_end)  # (K,)
-        phi, dphi = self._basis(z)  # (K, B)
-        w = self._base + self._lift * (batch.start - g)[:, :, None]  # (K, 2, B): re-conditioned
-        mu = np.einsum("kb,kdb->kd", phi, w)
-        mu_dot = np.einsum("kb,kdb->kd", dphi, w) / self._tau[:, None]
-        var = np.sum((self._cov @ phi[:, None, :, None])[..., 0] * phi[:, None], axis=(1, 2))
+        # _basis's quantities, normalized after the sums: φ = ψ / S, dφ/dz = (dψ − φ Σ dψ) / S,
+        # dψ = −u ψ / sd
+        u = (z[:, None] - self._c) / self._sd  # (K, B)
+        psi = u * u
+        psi *= -0.5
+        psi = exp_floored(psi)
+        u *= psi
+        S, U = psi.sum(axis=1)[:, None], u.sum(axis=1)[:, None]  # Σ ψ, Σ u ψ: (K, 1)
+        # the re-conditioned weights are w = base + lift (x₀ − g): contract both parts at once
+        shift = batch.start - g
+        p = np.einsum("kb,kqb->kq", psi, self._parts)  # (K, 4)
+        q = np.einsum("kb,kqb->kq", u, self._parts)
+        mu = (p[:, :2] + p[:, 2:] * shift) / S  # Σ φ w
+        mu_dot = (mu * U - (q[:, :2] + q[:, 2:] * shift)) / (self._sd * S * self._tau[:, None])
+        var = np.einsum("kb,kb->k", psi * psi, self._var_even)
+        var += np.einsum("kb,kb->k", psi[:, :-1] * psi[:, 1:], self._var_odd)
+        var /= (S * S)[:, 0]
         k = self._gain(var)[:, None]
-        inside = (float(t) < self._z_end * self._tau)[:, None]
+        inside = (float(t) < self._t_end)[:, None]
         return np.where(inside, mu_dot + k * (mu - e), -self._gain_end[:, None] * e)

@@ -32,13 +32,22 @@ analytic gradient. Positions are scaled by their RMS distance to the target duri
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 from scipy.optimize import minimize
 
 from armbench.data import Shape
-from armbench.errors import ConfigError, MethodError
-from armbench.methods.base import Method, register
-from armbench.methods.gmm import Regressor, fit_gmm, near_target_rate, training_data
+from armbench.errors import MethodError
+from armbench.methods.base import Method, Positive, register
+from armbench.methods.gmm import (
+    MIXTURE_BOUNDS,
+    STABLE_BOUNDS,
+    Regressor,
+    fit_gmm,
+    near_target_pull,
+    training_data,
+)
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
 _SKEW = np.array([[0.0, 1.0], [-1.0, 0.0]])
@@ -71,6 +80,11 @@ class SEDS(Method):
     """
 
     state_keys = ("priors", "means", "covs", "A", "target_rate_", "target_radius_")
+    bounds: ClassVar[dict[str, Positive]] = {
+        **{name: MIXTURE_BOUNDS[name] for name in ("n_components", "seed", "subsample")},
+        **STABLE_BOUNDS,
+        "reg": Positive(store=float),  # > 0: it also bounds the widths during the optimization
+    }
 
     def __init__(
         self,
@@ -83,27 +97,7 @@ class SEDS(Method):
         target_radius: float | None = None,
         max_iter: int = 300,
     ) -> None:
-        if n_components < 1:
-            raise ConfigError(f"n_components must be at least 1, got {n_components}")
-        if subsample < 1:
-            raise ConfigError(f"subsample must be a positive integer, got {subsample}")
-        if max_iter < 1:
-            raise ConfigError(f"max_iter must be at least 1, got {max_iter}")
-        if not reg > 0:
-            raise ConfigError(f"reg must be positive, got {reg}")
-        if not min_rate > 0:
-            raise ConfigError(f"min_rate must be positive, got {min_rate}")
-        for name, value in (("target_rate", target_rate), ("target_radius", target_radius)):
-            if value is not None and not value > 0:
-                raise ConfigError(f"{name} must be positive (or None for automatic), got {value}")
-        self.n_components = int(n_components)
-        self.reg = float(reg)
-        self.seed = int(seed)
-        self.subsample = int(subsample)
-        self.min_rate = float(min_rate)
-        self.target_rate = None if target_rate is None else float(target_rate)
-        self.target_radius = None if target_radius is None else float(target_radius)
-        self.max_iter = int(max_iter)
+        self._store_hyperparameters(locals())
         self.priors = self.means = self.covs = self.A = None
         self.target_rate_ = self.target_radius_ = float("nan")
         self._field: Regressor | None = None
@@ -112,8 +106,7 @@ class SEDS(Method):
     def fit(self, shape: Shape) -> SEDS:
         e, v = training_data(shape, self.subsample)
         eps = self.min_rate
-        r0 = self.target_radius if self.target_radius is not None else 0.1 * shape.span
-        c0 = self.target_rate if self.target_rate is not None else near_target_rate(shape, r0)
+        c0, r0 = near_target_pull(shape, self.target_rate, self.target_radius)
         pull = _pull(e, c0, r0)  # (N, 2), the fixed part of the field
         scale = float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
         e, v, pull = e / scale, v / scale, pull / scale  # scaled: A_k keeps its units [1/s]
@@ -143,7 +136,7 @@ class SEDS(Method):
         self.means = mu * scale
         self.covs = np.linalg.inv(R @ np.swapaxes(R, 1, 2)) * scale**2
         self.A = _stable_matrices(L, s, eps)
-        self.target_rate_, self.target_radius_ = float(c0), float(r0)
+        self.target_rate_, self.target_radius_ = c0, r0
         self._field = None
         return self
 

@@ -49,22 +49,15 @@ Reproduction, with the measured ``x``::
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
 from armbench.data import Shape, Trajectory
 from armbench.errors import MethodError
-from armbench.methods._blend import (
-    Batch,
-    blend_weights,
-    check_positive,
-    demo_starts,
-    kernel_width,
-    require_batch,
-    require_fitted,
-    start_regions,
-)
-from armbench.methods.base import Method, register
+from armbench.methods._blend import BlendedMethod, require_batch
+from armbench.methods._numerics import exp_floored
+from armbench.methods.base import Positive, register
 
 __all__ = ["TPGMM"]
 
@@ -104,6 +97,41 @@ def _log_gauss(X: np.ndarray, mu: np.ndarray, cov: np.ndarray) -> np.ndarray:
     n = X.shape[-1]
     ll = -0.5 * (np.sum(sol**2, axis=-1) + logdet[..., None] + n * math.log(2 * math.pi))
     return ll.transpose(2, 0, 1)
+
+
+#: The upper-triangle entries ``(i, j)``, ``i ≤ j``, of a symmetric 4 × 4 matrix, as packed here.
+_PAIRS = [(i, j) for i in range(4) for j in range(i, 4)]
+#: ``_PACKED[i, j]``: where entry ``(i, j)`` of a symmetric 4 × 4 matrix is in its packed form.
+_PACKED = np.array([[_PAIRS.index((min(i, j), max(i, j))) for j in range(4)] for i in range(4)])
+
+
+def _solve_spd(M: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve ``M y = rhs`` for symmetric positive definite 4 × 4 ``M``, elementwise over a batch.
+
+    Gaussian elimination without pivoting on the upper triangle (stable for such ``M``, as
+    Cholesky is).
+
+    Args:
+        M: the matrices packed as in :data:`_PAIRS`, (R, 10, K).
+        rhs: (R, 4, K).
+
+    Returns:
+        ``y``, (R, 4, K).
+    """
+    n = rhs.shape[1]
+    U = {pair: M[:, q] for q, pair in enumerate(_PAIRS)}  # each (R, K)
+    y = [rhs[:, i] for i in range(n)]
+    for j in range(n - 1):  # to upper triangular; the multipliers M_ij / M_jj with M_ij = M_ji
+        for i in range(j + 1, n):
+            f = U[j, i] / U[j, j]
+            for k in range(i, n):
+                U[i, k] = U[i, k] - f * U[j, k]
+            y[i] = y[i] - f * y[j]
+    for i in range(n - 1, -1, -1):  # back substitution
+        for k in range(i + 1, n):
+            y[i] = y[i] - U[i, k] * y[k]
+        y[i] = y[i] / U[i, i]
+    return np.stack(y, axis=1)
 
 
 def fit_tpgmm(
@@ -151,7 +179,7 @@ def fit_tpgmm(
 
 
 @register("tpgmm")
-class TPGMM(Method):
+class TPGMM(BlendedMethod):
     """TP-GMM with start and target frames, reproduced through a virtual spring–damper.
 
     Args:
@@ -180,6 +208,16 @@ class TPGMM(Method):
     """
 
     state_keys = ("priors", "means", "covs", "regions", "durations", "starts", "width")
+    bounds: ClassVar[dict[str, Positive]] = {
+        "n_components": Positive(integer=True),
+        "reg": Positive(),
+        "stiffness": Positive(),
+        "damping": Positive(),
+        "n_iter": Positive(integer=True),
+        "tol": Positive(),
+        "n_samples": Positive(minimum=1, integer=True),
+        "blend_width": Positive(),
+    }
 
     def __init__(
         self,
@@ -192,41 +230,19 @@ class TPGMM(Method):
         n_samples: int = 200,
         blend_width: float = 1.0,
     ) -> None:
-        check_positive("n_components", n_components, integer=True)
-        check_positive("reg", reg)
-        check_positive("stiffness", stiffness)
-        if damping is not None:
-            check_positive("damping", damping)
-        check_positive("n_iter", n_iter, integer=True)
-        check_positive("tol", tol)
-        check_positive("n_samples", n_samples, integer=True, minimum=1)
-        check_positive("blend_width", blend_width)
-        self.n_components = n_components
-        self.reg = reg
-        self.stiffness = stiffness
-        self.damping = damping
-        self.n_iter = n_iter
-        self.tol = tol
-        self.n_samples = n_samples
-        self.blend_width = blend_width
+        self._store_hyperparameters(locals())
         self.Kp = float(stiffness)
         self.Kv = 2.0 * math.sqrt(self.Kp) if damping is None else float(damping)
         self.priors: np.ndarray | None = None
         self.means: np.ndarray | None = None
         self.covs: np.ndarray | None = None
         self.regions: np.ndarray | None = None
-        self.durations: np.ndarray | None = None
-        self.starts: np.ndarray | None = None
-        self.width = float("nan")
-        self._batch: Batch | None = None
+        self._init_blend()
 
     # ------------------------------------------------------------------ learning
     def fit(self, shape: Shape) -> TPGMM:
         """One TP-GMM per start region of ``shape``'s demonstrations."""
-        self.starts = demo_starts(shape)
-        self.regions = start_regions(self.starts, shape.span)
-        self.width = self.blend_width * kernel_width(self.starts, self.regions)
-        self.durations = np.array([d.duration for d in shape.demos])
+        self.regions = self._fit_blend(shape)
         reg_v = self.reg * (self.durations.mean() * shape.mean_speed / shape.span) ** 2
         reg = np.array([_REG_PHASE, self.reg, self.reg, reg_v, reg_v])
         models = []
@@ -259,9 +275,7 @@ class TPGMM(Method):
     # ------------------------------------------------------------------ retrieval
     def reset(self, start: np.ndarray, target: np.ndarray) -> None:
         """Start K motions: place the frames and condition every component on the phase."""
-        require_fitted(self.priors is not None, "tpgmm")
-        batch = Batch("tpgmm", start, target)
-        beta = blend_weights(self.starts, batch.start - target, self.width)  # (K, J)
+        batch, beta = self._start_batch(start, target, self.priors is not None)  # β: (K, J)
         n_regions = self.priors.shape[0]
         self._rho = np.stack(
             [beta[:, self.regions == r].sum(axis=1) for r in range(n_regions)], axis=1
@@ -276,14 +290,24 @@ class TPGMM(Method):
         a = cov[..., 1:, 0] / cov[..., 0, 0][..., None]  # (R, C, P, 4)
         S = cov[..., 1:, 1:] - a[..., :, None] * cov[..., 0, 1:][..., None, :]  # (R, C, P, 4, 4)
         icpt = mu[..., 1:] - a * mu[..., :1]  # m = icpt + a z
-        # to the world: A = diag(R, R) on [x, x'], the start frame's origin added now,
-        # the target frame's at every call
-        A = np.zeros((batch.K, 4, 4))
-        A[:, :2, :2] = A[:, 2:, 2:] = _rotation(target - batch.start)
-        self._icpt = np.einsum("kij,rcpj->krcpi", A, icpt)  # (K, R, C, P, 4)
-        self._icpt[:, :, :, 0, :2] += batch.start[:, None, None, :]
-        self._slope = np.einsum("kij,rcpj->krcpi", A, a)
-        self._S = np.einsum("kij,rcpjl,kml->krcpim", A, S, A)  # (K, R, C, P, 4, 4)
+        # Both frames share the orientation A = diag(R, R) on [x, x'] (R along x₀ → g), so the
+        # product of their Gaussians is taken in that orientation and rotated to the world once
+        # (see reference). Per call, every component's terms are mixed by one product with the
+        # responsibilities: m = icpt + a z of both frames, S⁽⁰⁾ and S⁽⁰⁾ + S⁽¹⁾ (packed, _PAIRS).
+        C = self.priors.shape[1]
+        upper = tuple(np.array(_PAIRS).T)
+        terms = np.concatenate(
+            [
+                icpt.reshape(n_regions, C, 8),
+                a.reshape(n_regions, C, 8),
+                S[:, :, 0][..., upper[0], upper[1]],
+                (S[:, :, 0] + S[:, :, 1])[..., upper[0], upper[1]],
+            ],
+            axis=2,
+        )  # (R, C, 36)
+        self._terms = terms.transpose(0, 2, 1).copy()  # (R, 36, C)
+        self._rot = _rotation(target - batch.start)  # (K, 2, 2)
+        self._start_local = np.einsum("kji,kj->ik", self._rot, batch.start)  # Rᵀ x₀, (2, K)
         self._v = np.zeros((batch.K, 2))
         self._batch = batch
 
@@ -291,25 +315,34 @@ class TPGMM(Method):
         """``x̂`` and ``x̂̇`` at phase ``t / τ`` for the current targets, each (K, 2) [mm], [mm/s].
 
         The regression itself; :meth:`velocity` holds the target once the phase has ended.
+
+        Computed in the frames' common orientation ``A``: with ``n⁽ᵖ⁾ = m⁽ᵖ⁾ + Aᵀ b_p`` the product
+        of the two frames' Gaussians has the mean ``n⁽⁰⁾ + S⁽⁰⁾ (S⁽⁰⁾ + S⁽¹⁾)⁻¹ (n⁽¹⁾ − n⁽⁰⁾)``,
+        the module docstring's ``Ŝ Σ_p …`` with one 4 × 4 solve in place of three inverses; the
+        regions' means are blended, then rotated to the world by ``A``.
         """
         batch = require_batch(self._batch, "tpgmm")
         target = np.asarray(target, dtype=float)
         if target.shape != (batch.K, 2):
             raise MethodError(f"tpgmm.reference needs target ({batch.K}, 2), got {target.shape}")
         z = float(t) / self._tau  # (K,)
-        dz = z[:, None, None] - self._mz  # (K, R, C)
-        logh = self._logc - 0.5 * dz**2 / self._vz
-        h = np.exp(logh - logh.max(axis=2, keepdims=True))
-        h /= h.sum(axis=2, keepdims=True)  # (K, R, C) responsibilities, per region
-        m = self._icpt + self._slope * z[:, None, None, None, None]  # (K, R, C, P, 4)
-        m[:, :, :, 1, :2] += target[:, None, None, :]
-        mp = np.einsum("krc,krcpi->krpi", h, m)  # (K, R, P, 4) per frame
-        Sp = np.einsum("krc,krcpij->krpij", h, self._S)
-        prec = np.linalg.inv(Sp)
-        S_hat = np.linalg.inv(prec.sum(axis=2))  # (K, R, 4, 4) product over frames
-        m_hat = (S_hat @ (prec @ mp[..., None]).sum(axis=2))[..., 0]  # (K, R, 4)
-        out = np.einsum("kr,kri->ki", self._rho, m_hat)  # (K, 4)
-        return out[:, :2], out[:, 2:] / self._tau[:, None]
+        dz = z - self._mz[:, :, None]  # (R, C, K)
+        logh = self._logc[:, :, None] - 0.5 * dz**2 / self._vz[:, :, None]
+        logh -= logh.max(axis=1, keepdims=True)
+        h = exp_floored(logh)
+        h /= h.sum(axis=1, keepdims=True)  # (R, C, K) responsibilities, per region
+        mix = self._terms @ h  # (R, 36, K)
+        n = mix[:, :8] + mix[:, 8:16] * z  # [n⁽⁰⁾; n⁽¹⁾] before the origins, (R, 8, K)
+        n[:, :2] += self._start_local
+        R = self._rot
+        n[:, 4:6] += R[:, 0].T * target[:, 0] + R[:, 1].T * target[:, 1]  # Rᵀ g, (2, K)
+        y = _solve_spd(mix[:, 26:36], n[:, 4:] - n[:, :4])
+        S0 = mix[:, 16 + _PACKED]  # (R, 4, 4, K)
+        m_hat = n[:, :4] + np.einsum("rijk,rjk->rik", S0, y)  # (R, 4, K)
+        m = np.einsum("kr,rik->ik", self._rho, m_hat)  # (4, K), in the frames' orientation
+        x_hat = R[:, :, 0] * m[0][:, None] + R[:, :, 1] * m[1][:, None]  # (K, 2): R m
+        x_dot = R[:, :, 0] * m[2][:, None] + R[:, :, 1] * m[3][:, None]
+        return x_hat, x_dot / self._tau[:, None]
 
     def velocity(self, x: np.ndarray, target: np.ndarray, t: float) -> np.ndarray:
         """One spring–damper step toward the reference; returns ``v``, (K, 2) [mm/s]."""
