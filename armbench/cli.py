@@ -380,7 +380,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save-trajectories", action="store_true",
                    help="store every realized trajectory in the run directory")
     p.add_argument("--trial-timeout", type=float, default=300.0,
-                   help="seconds one trial (or one batch) may take before its worker is killed")
+                   help="seconds one trial may take before its worker is killed (a lockstep batch "
+                        "of n trials: n/64 times that, at least once)")
     p.add_argument("--fit-timeout", type=float, default=900.0,
                    help="seconds fitting one method on one shape may take")
     p.add_argument("--worker-memory", type=float, default=1536.0,

@@ -21,7 +21,7 @@ import pandas as pd
 from armbench.data import Dataset, Shape, Trajectory, load_dataset
 from armbench.errors import ConfigError, resolve_names
 from armbench.measures import MEASURES, evaluate_many, powerlaw_reference
-from armbench.methods.base import list_methods, make_method, method_name
+from armbench.methods.base import make_method, method_name, parse_methods
 from armbench.scenarios import PROTOCOL_VERSION, TrialParams, draw_params, list_scenarios
 from armbench.sim import Outcome, Simulator, get_simulator, setup_trial
 
@@ -309,7 +309,7 @@ def run(
     if batch_size < 1:
         raise ConfigError(f"batch_size must be >= 1, got {batch_size}")
     dataset = dataset if dataset is not None else load_dataset()
-    method_specs = _method_specs(methods)
+    method_specs = parse_methods(methods)
     shape_names = resolve_names("shape", shapes, list(dataset))
     scenario_ids = resolve_names("scenario", scenarios, list_scenarios())
     simulator = get_simulator(sim, embodiment=embodiment, ik=ik, overrides=overrides)
@@ -337,19 +337,3 @@ def run(
                     bar.set_postfix(failed=failures, refresh=False)
     bar.close()
     return pd.DataFrame(rows, columns=list(ROW_COLUMNS))
-
-
-def _method_specs(methods: str | Iterable[Any]) -> list[Any]:
-    if isinstance(methods, str):
-        names = [m.strip() for m in methods.split(",") if m.strip()]
-        if names == ["all"]:
-            return list_methods()
-        registered = list_methods()
-        for n in names:
-            if ":" not in n:
-                resolve_names("method", [n], registered)
-        return names
-    specs = list(methods)
-    if not specs:
-        raise ConfigError("no method given")
-    return specs

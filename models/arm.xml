@@ -20,7 +20,10 @@
     <flag contact="disable"/>
   </option>
 
-  <size memory="256K"/>
+  <!-- 16 KiB of arena and stack per MjData: the arm uses ~1.1 KiB and ~0.5 KiB with both joint
+       limits active (tests/test_model.py checks the headroom). A small MjData keeps a batch of
+       hundreds of arms in cache: 256K made the sweep ~10 % slower. -->
+  <size memory="16K"/>
 
   <default>
     <default class="arm">

@@ -171,3 +171,19 @@ def test_parse_overrides_reads_the_cli_form():
         parse_overrides("kv")
     with pytest.raises(ConfigError, match="not a number"):
         parse_overrides("kv=fast")
+
+
+@pytest.mark.parametrize("name", list_embodiments())
+def test_the_arena_has_ample_headroom_with_both_joint_limits_hit(name):
+    model, _ = load_embodiment(name)
+    data = mujoco.MjData(model)
+    forearm = model.body("forearm").id
+    limits = 0
+    for ctrl, push in (((3.0, 3.0), (0.0, 0.0)), ((-3.0, -3.0), (0.0, 0.0)), ((3.0, -3.0), (20.0, 20.0))):
+        data.ctrl[:] = ctrl  # drive the joints into their limits, then pushed, for 4 s each
+        data.xfrc_applied[forearm, :2] = push
+        mujoco.mj_step(model, data, nstep=int(4.0 / model.opt.timestep))
+        limits = max(limits, data.nefc)
+    assert limits >= 1  # limits were active
+    assert data.maxuse_arena + data.maxuse_stack < model.narena / 4
+    assert np.isfinite(data.qpos).all()

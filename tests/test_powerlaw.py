@@ -168,3 +168,17 @@ def test_compliance_of_lasa_demonstrations_is_in_range(lasa):
     assert scores.shape == (7, 19)
     assert np.all((scores[np.isfinite(scores)] >= 0) & (scores[np.isfinite(scores)] <= 1))
     assert reference.ground_truth.all()
+
+
+def test_median_and_percentile_equal_numpys_to_the_bit():
+    from armbench.measures.powerlaw import median, percentile
+
+    rng = np.random.default_rng(3)
+    for n in [*range(1, 60), 101, 1000, 1001]:
+        for a in (rng.normal(size=n), rng.integers(0, 5, n).astype(float),
+                  np.exp(rng.normal(0, 5, n))):
+            assert median(a) == np.median(a)
+            for q in (0.0, 0.1, 30.0, 50.0, 70.0, 99.9, 100.0):
+                assert percentile(a, q) == np.percentile(a, q), (n, q)
+    assert np.isnan(median(np.array([1.0, np.nan, 2.0])))
+    assert np.isnan(percentile(np.array([1.0, np.nan]), 30.0))

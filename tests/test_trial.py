@@ -151,3 +151,18 @@ def test_row_is_flat_and_complete():
     assert list(row) == list(ROW_COLUMNS)
     frame = pd.DataFrame([row])
     assert frame["amplitude"].notna().all() and frame["t_p"].isna().all()
+
+
+def test_parse_methods_expands_checks_and_passes_objects_through():
+    from armbench.methods import list_methods, parse_methods
+    from armbench.methods.linear import Linear
+
+    assert parse_methods("all") == parse_methods(None) == list_methods()
+    assert parse_methods(" dmp, gmr ,") == ["dmp", "gmr"]
+    assert parse_methods("tests.faulty:RaiseInFit") == ["tests.faulty:RaiseInFit"]  # imported when made
+    inst = Linear()
+    assert parse_methods([Linear, inst, "seds"]) == [Linear, inst, "seds"]
+    with pytest.raises(UnknownNameError, match="Did you mean 'promp'"):
+        parse_methods("linear,pormp")
+    with pytest.raises(ConfigError, match="no method"):
+        parse_methods(" , ")

@@ -33,6 +33,8 @@ __all__ = [
     "compliance_scores",
     "derivatives",
     "lowpass",
+    "median",
+    "percentile",
     "powerlaw_reference",
     "scores_from_derivatives",
 ]
@@ -78,6 +80,42 @@ VARIANCE_MIN = 1e-8
 TIME_TOL = 1e-9
 
 
+def median(a: np.ndarray) -> float:
+    """``np.median`` of a 1-d array, the same value to the bit, from one partial sort.
+
+    (``np.median`` and ``np.percentile`` cost 0.1–0.3 ms a call in Python overhead, three calls
+    per trial; a test checks the equality on many sizes.)
+    """
+    n = a.size
+    if n == 0 or not np.isfinite(a).all():
+        return float(np.median(a))
+    half = n // 2
+    if n % 2:
+        return float(np.partition(a, half)[half])
+    part = np.partition(a, (half - 1, half))
+    return float((part[half - 1] + part[half]) / 2)
+
+
+def percentile(a: np.ndarray, q: float) -> float:
+    """``np.percentile(a, q)`` (its default, linear method) of a finite 1-d array, to the bit.
+
+    The virtual index ``(n − 1) q / 100`` between the order statistics ``lo`` and ``lo + 1``, and
+    numpy's interpolation between them (from the upper one when the weight is ≥ ½).
+    """
+    n = a.size
+    if n == 0 or not np.isfinite(a).all():
+        return float(np.percentile(a, q))
+    virtual = (n - 1) * (q / 100)
+    lo = math.floor(virtual)
+    if virtual >= n - 1:
+        return float(a.max())
+    part = np.partition(a, (lo, lo + 1))
+    below, above = part[lo], part[lo + 1]
+    gamma = virtual - lo
+    diff = above - below
+    return float(above - diff * (1 - gamma) if gamma >= 0.5 else below + diff * gamma)
+
+
 @lru_cache(maxsize=64)
 def _butter(fs: float) -> tuple[np.ndarray, np.ndarray]:
     """The filter's second-order sections (n_sections, 6) and their unit step state (n_sections, 2)."""
@@ -103,7 +141,7 @@ def lowpass(t: np.ndarray, pos: np.ndarray) -> np.ndarray:
         The filtered positions, shape (N, 2) [mm] (a new array).
     """
     x = np.array(pos, dtype=float).T  # (2, N)
-    fs = 1.0 / float(np.median(t[1:] - t[:-1]))
+    fs = 1.0 / median(t[1:] - t[:-1])
     pad = math.ceil(FILTER_PAD_PERIODS * fs / FILTER_CUTOFF_HZ)
     if fs <= 2.0 * FILTER_CUTOFF_HZ or x.shape[1] <= pad:
         return x.T
@@ -184,7 +222,7 @@ def scores_from_derivatives(t: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> 
     """
     scores = np.full(WINDOWS.size, np.nan)
     speed = np.hypot(vel[:, 0], vel[:, 1])  # (N,)
-    moving = np.flatnonzero(speed >= SPEED_FRACTION * np.median(speed))
+    moving = np.flatnonzero(speed >= SPEED_FRACTION * median(speed))
     if moving.size == 0:
         return scores
     a, b = moving[0], moving[-1] + 1
@@ -194,7 +232,7 @@ def scores_from_derivatives(t: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> 
     finite = np.isfinite(kappa) & (speed > 0)
     if not finite.any():
         return scores
-    low = np.percentile(kappa[finite], CURVATURE_PERCENTILE)
+    low = percentile(kappa[finite], CURVATURE_PERCENTILE)
     keep = finite & (kappa >= low) & (kappa > CURVATURE_MIN)
     n = int(keep.sum())
     if n < WINDOW_MIN_SAMPLES:

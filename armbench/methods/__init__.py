@@ -12,6 +12,7 @@ from armbench.methods.base import (
     load_method,
     make_method,
     method_name,
+    parse_methods,
     register,
 )
 
@@ -23,5 +24,6 @@ __all__ = [
     "load_method",
     "make_method",
     "method_name",
+    "parse_methods",
     "register",
 ]

@@ -19,7 +19,7 @@ import importlib
 import inspect
 import json
 import numbers
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Protocol, runtime_checkable
@@ -39,6 +39,7 @@ __all__ = [
     "load_method",
     "make_method",
     "method_name",
+    "parse_methods",
     "register",
 ]
 
@@ -296,6 +297,34 @@ def list_methods() -> list[str]:
     """The registered method names, in registration order (``linear`` first)."""
     _ensure_loaded()
     return list(_REGISTRY)
+
+
+def parse_methods(methods: str | Iterable[Any] | None) -> list[Any]:
+    """The methods a run names, checked: registered names, ``module:Class``, classes or instances.
+
+    Args:
+        methods: comma-separated names (``"dmp,gmr"``), ``"all"`` or None (every registered
+            method), or a list of names, method classes and instances.
+
+    Returns:
+        The list, strings stripped; registered names are checked (``module:Class`` is imported
+        only when the method is made).
+
+    Raises:
+        UnknownNameError: a name is not registered (with the closest ones).
+        ConfigError: no method at all.
+    """
+    if methods is None or methods == "all":
+        return list_methods()
+    items = [m.strip() for m in methods.split(",") if m.strip()] if isinstance(methods, str) else (
+        list(methods))
+    if not items:
+        raise ConfigError("no method given")
+    registered = list_methods()
+    for item in items:
+        if isinstance(item, str) and ":" not in item and item not in registered:
+            raise UnknownNameError("method", item, registered)
+    return items
 
 
 def get_method(name: str) -> type:

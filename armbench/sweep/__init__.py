@@ -20,7 +20,7 @@ import pandas as pd
 
 from armbench.data import load_dataset
 from armbench.errors import ConfigError, StoreError, resolve_names
-from armbench.methods.base import list_methods, make_method, method_name
+from armbench.methods.base import make_method, method_name, parse_methods
 from armbench.scenarios import PROTOCOL_VERSION, list_scenarios
 from armbench.sim import SIMULATORS
 from armbench.sweep.config import SimConfig, SweepConfig
@@ -55,18 +55,9 @@ def _split(value: Any) -> list[Any]:
 def _method_specs(methods: Any, hyper: dict[str, dict[str, Any]]
                   ) -> tuple[list[MethodSpec], dict[str, dict[str, Any]]]:
     """Method specs for the workers, and the hyper-parameters to record per method name."""
-    if methods is None or methods == "all":
-        items: list[Any] = list_methods()
-    else:
-        items = _split(methods) if isinstance(methods, str) else list(methods)
-    if not items:
-        raise ConfigError("no method given")
-    registered = list_methods()
     specs, recorded = [], {}
-    for item in items:
+    for item in parse_methods(methods):
         if isinstance(item, str):
-            if ":" not in item:
-                resolve_names("method", [item], registered)
             params = hyper.get(item, {})
             make_method(item, **params)  # fail early on bad names or parameters
             specs.append(MethodSpec(item, ref=item, hyper=tuple(sorted(params.items()))))

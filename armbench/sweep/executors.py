@@ -35,8 +35,9 @@ class Limits:
     """What a task may take before its worker is killed.
 
     Attributes:
-        trial_seconds: wall time one trial may take alone; a batch gets the same budget, and
-            a batch that exceeds it is re-run trial by trial [s].
+        trial_seconds: wall time one trial may take alone [s]. A lockstep batch of ``n`` trials
+            gets ``max(1, n / 64)`` times that (:meth:`batch_seconds`); a batch that exceeds its
+            budget is re-run trial by trial, each with ``trial_seconds``.
         fit_seconds: wall time fitting one method on one shape may take [s].
         memory_mb: resident memory a worker process may reach [MiB].
     """
@@ -50,8 +51,20 @@ class Limits:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
 
+    def batch_seconds(self, n: int) -> float:
+        """The wall time a lockstep batch of ``n`` trials may take [s].
+
+        The trials of a batch share each control step's work, so a batch takes much less than
+        ``n`` trials alone, but a method whose cost is per motion (``mink``'s per-arm QP) takes
+        about ``n`` times one: the budget grows with the batch, from 64 trials on.
+        """
+        return self.trial_seconds * max(1.0, n / BATCH_BUDGET_TRIALS)
+
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+#: A batch of this many trials, or fewer, gets one trial's time budget (see Limits.batch_seconds).
+BATCH_BUDGET_TRIALS = 64
 
 #: How long a new worker process may take to start (import armbench) [s].
 START_SECONDS = 300.0
@@ -151,7 +164,8 @@ class Supervisor:
         if self.proc is None or not self.proc.is_alive():
             self._kill()
             self._start()
-        budget = self.limits.fit_seconds if isinstance(task, FitTask) else self.limits.trial_seconds
+        budget = (self.limits.fit_seconds if isinstance(task, FitTask)
+                  else self.limits.batch_seconds(task.size))
         deadline = time.monotonic() + budget
         self.conn.send(task)
         while True:

@@ -21,9 +21,11 @@ __all__ = [
 ]
 
 #: Motions per lockstep batch, at most (``--batch-size``). Larger batches share each control
-#: step's Python work among more arms (on the arm: 256 → 17.2 ms per trial, 128 → 18.4, 64 →
-#: ~21; ``benchmarks/throughput.py``); results do not depend on it.
-DEFAULT_BATCH_SIZE = 256
+#: step's Python work among more arms: on the arm, per trial, 512 → 30.1 ms, 256 → 31.7 ms (gmr and
+#: tpgmm), and for linear 512 → 16.7, 256 → 17.2, 128 → 18.4, 64 → ~21 ms. One (method, shape)
+#: unit of the paper's benchmark (4 or 5 scenarios × 100 trials) is one batch. Results do not
+#: depend on it.
+DEFAULT_BATCH_SIZE = 512
 
 
 @dataclass(frozen=True)
