@@ -16,16 +16,13 @@ import pytest
 
 from armbench.data import load_dataset
 from armbench.errors import ConfigError, MethodError
-from armbench.measures import path_rmse
 from armbench.methods.base import get_method, load_method
 from armbench.methods.clfdm import CLFDM, energy, energy_gradient
 from armbench.methods.gmm import GMM, Regressor, fit_gmm, kmeans_pp, responsibilities
 from armbench.methods.gmr import GMR
 from armbench.methods.linear import Linear
 from armbench.methods.seds import SEDS
-from armbench.scenarios import draw_params
-from armbench.sim import KinematicSimulator, setup_trial
-from armbench.sim.base import END_DISTANCE, END_SPEED
+from tests.closed_loop import arrived, mean_path_rmse, run
 
 FAST_SHAPES = ("Angle", "Khamesh", "Multi_Models_4")
 ALL_SHAPES = tuple(load_dataset())
@@ -45,32 +42,13 @@ def _fitted(method: str, name: str):
     return m
 
 
-def _run(method, shape, scenario: str, n: int):
-    setups = [setup_trial(shape, draw_params(shape, scenario, k)) for k in range(n)]
-    return KinematicSimulator().simulate(method, shape, setups)
-
-
-def _arrived(outcome) -> bool:
-    tr = outcome.trajectory
-    return (
-        outcome.status == "ok"
-        and np.linalg.norm(tr.end - outcome.final_target) < END_DISTANCE
-        and np.linalg.norm(tr.vel[-1]) < END_SPEED
-    )
-
-
-def _mean_path_rmse(method, shape) -> float:
-    out = _run(method, shape, "none", len(shape.demos))
-    return float(np.mean([path_rmse(d, o.trajectory) for d, o in zip(shape.demos, out, strict=True)]))
-
-
 def _check_arrival(method: str, name: str) -> None:
     shape = load_dataset()[name]
     m = _fitted(method, name)
-    demo_starts = _run(m, shape, "none", len(shape.demos))
-    assert all(_arrived(o) for o in demo_starts), [o.reason for o in demo_starts]
-    displaced = _run(m, shape, "start", N_DISPLACED)
-    rate = np.mean([_arrived(o) for o in displaced])
+    demo_starts = run(m, shape, "none", len(shape.demos))
+    assert all(arrived(o) for o in demo_starts), [o.reason for o in demo_starts]
+    displaced = run(m, shape, "start", N_DISPLACED)
+    rate = np.mean([arrived(o) for o in displaced])
     assert rate >= 0.99, f"{method} on {name}: {rate:.0%} of displaced starts arrive"
 
 
@@ -314,7 +292,7 @@ def test_arrives_from_demo_and_displaced_starts(method, name):
 @pytest.mark.parametrize("name", FAST_SHAPES)
 def test_follows_demonstrations_better_than_linear(method, name):
     shape = load_dataset()[name]
-    assert _mean_path_rmse(_fitted(method, name), shape) < _mean_path_rmse(Linear().fit(shape), shape)
+    assert mean_path_rmse(_fitted(method, name), shape) < mean_path_rmse(Linear().fit(shape), shape)
 
 
 # ----------------------------------------------------------------------------- every shape
@@ -342,7 +320,7 @@ def test_beats_linear_on_at_least_25_of_30_shapes(method):
     wins = [
         name
         for name in ALL_SHAPES
-        if _mean_path_rmse(_fitted(method, name), data[name])
-        < _mean_path_rmse(Linear().fit(data[name]), data[name])
+        if mean_path_rmse(_fitted(method, name), data[name])
+        < mean_path_rmse(Linear().fit(data[name]), data[name])
     ]
     assert len(wins) >= 25, f"{method} beats linear only on {len(wins)}: {wins}"

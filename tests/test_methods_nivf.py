@@ -15,13 +15,10 @@ import pytest
 
 from armbench.data import load_dataset
 from armbench.errors import ConfigError, MethodError
-from armbench.measures import path_rmse
 from armbench.methods.base import get_method, load_method
 from armbench.methods.linear import Linear
 from armbench.methods.nivf import LYAPUNOV_CANDIDATES, NiVF
-from armbench.scenarios import draw_params
-from armbench.sim import KinematicSimulator, setup_trial
-from armbench.sim.base import END_DISTANCE, END_SPEED
+from tests.closed_loop import arrived, mean_path_rmse, run
 
 FAST_SHAPES = ("Angle", "Sshape", "Multi_Models_1")
 ALL_SHAPES = tuple(load_dataset())
@@ -33,32 +30,13 @@ def _fitted(name: str, **hyper) -> NiVF:
     return NiVF(**hyper).fit(load_dataset()[name])
 
 
-def _run(method, shape, scenario: str, n: int):
-    setups = [setup_trial(shape, draw_params(shape, scenario, k)) for k in range(n)]
-    return KinematicSimulator().simulate(method, shape, setups)
-
-
-def _arrived(outcome) -> bool:
-    tr = outcome.trajectory
-    return (
-        outcome.status == "ok"
-        and np.linalg.norm(tr.end - outcome.final_target) < END_DISTANCE
-        and np.linalg.norm(tr.vel[-1]) < END_SPEED
-    )
-
-
-def _mean_path_rmse(method, shape) -> float:
-    out = _run(method, shape, "none", len(shape.demos))
-    return float(np.mean([path_rmse(d, o.trajectory) for d, o in zip(shape.demos, out, strict=True)]))
-
-
 def _check_arrival(name: str, lyapunov: str = "quadratic") -> None:
     shape = load_dataset()[name]
     m = _fitted(name, lyapunov=lyapunov)
-    demo_starts = _run(m, shape, "none", len(shape.demos))
-    assert all(_arrived(o) for o in demo_starts), [o.reason for o in demo_starts]
-    displaced = _run(m, shape, "start", N_DISPLACED)
-    rate = np.mean([_arrived(o) for o in displaced])
+    demo_starts = run(m, shape, "none", len(shape.demos))
+    assert all(arrived(o) for o in demo_starts), [o.reason for o in demo_starts]
+    displaced = run(m, shape, "start", N_DISPLACED)
+    rate = np.mean([arrived(o) for o in displaced])
     assert rate >= 0.99, f"{name}: {rate:.0%} of displaced starts arrive"
 
 
@@ -83,7 +61,7 @@ def test_arrives_from_demo_and_displaced_starts(name):
 @pytest.mark.parametrize("name", FAST_SHAPES)
 def test_follows_demonstrations_better_than_linear(name):
     shape = load_dataset()[name]
-    assert _mean_path_rmse(_fitted(name), shape) < _mean_path_rmse(Linear().fit(shape), shape)
+    assert mean_path_rmse(_fitted(name), shape) < mean_path_rmse(Linear().fit(shape), shape)
 
 
 @pytest.mark.parametrize("name", FAST_SHAPES)
@@ -104,8 +82,8 @@ def test_learned_candidate_arrives_and_is_positive_definite():
     shape = load_dataset()["WShape"]
     m = NiVF(lyapunov="learned").fit(shape)
     assert np.all(np.linalg.eigvalsh(m.P) >= 1.0 - 1e-12)
-    out = _run(m, shape, "none", len(shape.demos)) + _run(m, shape, "start", 21)
-    assert all(_arrived(o) for o in out)
+    out = run(m, shape, "none", len(shape.demos)) + run(m, shape, "start", 21)
+    assert all(arrived(o) for o in out)
 
 
 # ----------------------------------------------------------------------------- contract
@@ -207,7 +185,7 @@ def test_beats_linear_on_at_least_25_of_30_shapes(lyapunov):
     wins = [
         name
         for name in ALL_SHAPES
-        if _mean_path_rmse(_fitted(name, lyapunov=lyapunov), data[name])
-        < _mean_path_rmse(Linear().fit(data[name]), data[name])
+        if mean_path_rmse(_fitted(name, lyapunov=lyapunov), data[name])
+        < mean_path_rmse(Linear().fit(data[name]), data[name])
     ]
     assert len(wins) >= 25, f"NiVF ({lyapunov}) beats linear only on {wins}"
