@@ -44,6 +44,16 @@ def _hyper(items: Sequence[str] | None) -> dict[str, dict[str, Any]]:
     return out
 
 
+def _add_trial_options(p: argparse.ArgumentParser) -> None:
+    """The options that pick one trial: method, shape, scenario, index and the simulator's."""
+    p.add_argument("--method", default="linear", help="registered name or module:Class")
+    p.add_argument("--shape", default="Angle", help="shape name (see `armbench shapes`)")
+    p.add_argument("--scenario", default="none", help="none, start, push, continuous-push, "
+                                                      "moving-target")
+    p.add_argument("--index", type=int, default=0, help="trial index k (reference demo k mod 7)")
+    _add_sim_options(p)
+
+
 def _add_sim_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim", default="kinematic", choices=("kinematic", "arm"),
                    help="simulator (default: %(default)s)")
@@ -295,12 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_scenarios)
 
     p = sub.add_parser("trial", help="run one trial and print its parameters and measures")
-    p.add_argument("--method", default="linear", help="registered name or module:Class")
-    p.add_argument("--shape", default="Angle", help="shape name (see `armbench shapes`)")
-    p.add_argument("--scenario", default="none", help="none, start, push, continuous-push, "
-                                                      "moving-target")
-    p.add_argument("--index", type=int, default=0, help="trial index k (reference demo k mod 7)")
-    _add_sim_options(p)
+    _add_trial_options(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--out", default=None, help="write the realized trajectory to this CSV")
     p.set_defaults(func=cmd_trial)
@@ -309,12 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "or a contact sheet of many trials",
                        description="Run a trial on the arm (the same simulation as its measures) "
                                    "and render it headless (MUJOCO_GL=egl).")
-    p.add_argument("--method", default="linear", help="registered name or module:Class")
-    p.add_argument("--shape", default="Angle", help="shape name (see `armbench shapes`)")
-    p.add_argument("--scenario", default="none", help="none, start, push, continuous-push, "
-                                                      "moving-target")
-    p.add_argument("--index", type=int, default=0, help="trial index k (reference demo k mod 7)")
-    _add_sim_options(p)
+    _add_trial_options(p)
     p.set_defaults(sim="arm")
     p.add_argument("-o", "--output", default=None,
                    help="file to write; .mp4, .gif or .png (default: trial.mp4, sheet.png with "

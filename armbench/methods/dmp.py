@@ -97,7 +97,7 @@ class DMP(BlendedMethod):
         self.K = float(stiffness)
         self.D = 2.0 * math.sqrt(self.K) if damping is None else float(damping)
         i = np.arange(n_basis)
-        self._c = np.exp(-alpha_s * i / max(n_basis - 1, 1))  # (B,) centres in s
+        self._c = np.exp(-alpha_s * i / (n_basis - 1))  # (B,) centres in s
         gaps = np.abs(np.diff(self._c)) if n_basis > 1 else np.array([1.0])
         self._h = 1.0 / np.append(gaps, gaps[-1]) ** 2  # (B,)
         self._neg_h = -self._h
