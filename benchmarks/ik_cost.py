@@ -4,7 +4,7 @@ Prints microseconds per control step and per arm for:
 
 - ``floor``: the physics substeps alone, open loop, in one ``mujoco.rollout`` call over the same
   batch and the same number of steps (the cheapest MuJoCo can step this model);
-- ``dls``: the simulator's hooks (read the sensors, vectorized DLS, set the servos, step the
+- ``dls``: the simulator's hooks (read the pen tip, vectorized DLS, set the servos, step the
   substeps) on the whole batch — the cost of a control step without the method;
 - ``dls+loop``: ``ArmSimulator.simulate`` with the ``linear`` method, the shared lockstep loop's
   bookkeeping included (per control step actually taken);
@@ -31,7 +31,7 @@ from mujoco import rollout
 from armbench.data import load_dataset
 from armbench.methods import make_method
 from armbench.scenarios import draw_params
-from armbench.sim.arm import MIN_SUBSTEPS, ArmSimulator
+from armbench.sim.arm import ArmSimulator
 from armbench.sim.base import setup_trial
 
 
@@ -51,8 +51,7 @@ def _hooks(sim: ArmSimulator, shape, setups, steps: int) -> float:
 
 def _floor(sim: ArmSimulator, shape, K: int, nsub: int, steps: int) -> float:
     """Seconds for the same physics steps in one open-loop rollout call."""
-    m = sim.model
-    m.opt.timestep = shape.dt / nsub
+    m, _ = sim.physics(shape.dt)
     d = mujoco.MjData(m)
     q = sim.geometry.inverse(np.array([0.0, 0.3]))
     d.qpos[:] = q
@@ -80,7 +79,7 @@ def main() -> None:
     shape = load_dataset()[args.shape]
     over = {"timestep": args.timestep} if args.timestep else None
     dls, mnk = ArmSimulator(ik="dls", overrides=over), ArmSimulator(ik="mink", overrides=over)
-    nsub = max(MIN_SUBSTEPS, int(np.ceil(shape.dt / dls.embodiment.timestep - 1e-9)))
+    _, nsub = dls.physics(shape.dt)
     print(
         f"shape {shape.name}: control period {shape.dt * 1e3:.2f} ms, {nsub} substeps of "
         f"{shape.dt / nsub * 1e3:.2f} ms; {args.steps} control steps; µs per control step"

@@ -31,24 +31,27 @@ import numpy as np
 from mujoco import rollout
 
 from armbench import load_dataset, sweep
-from armbench.sim.arm import MIN_SUBSTEPS, ArmSimulator
+from armbench.sim.arm import ArmSimulator
 from armbench.sim.workspace import to_table
 from armbench.sweep.plan import DEFAULT_BATCH_SIZE
 from armbench.sweep.store import Store
 
 
-def _physics_steps(df, ds, timestep: float) -> int:
+def _physics_steps(df, ds) -> int:
+    sim = ArmSimulator()
     total = 0
     for shape, n in df.groupby("shape")["n_steps"].sum().items():
-        nsub = max(MIN_SUBSTEPS, math.ceil(ds[shape].dt / timestep - 1e-9))
-        total += int(n) * nsub
+        total += int(n) * sim.physics(ds[shape].dt)[1]
     return total
 
 
 def floor_seconds(steps: int, threads: int, batch: int = 64) -> float:
-    """Wall time of ``steps`` open-loop physics steps of the default arm in ``mujoco.rollout``."""
+    """Wall time of ``steps`` open-loop physics steps of the default arm in ``mujoco.rollout``.
+
+    The model is the one the arm simulator steps (:meth:`ArmSimulator.physics`).
+    """
     sim = ArmSimulator()
-    m = sim.model
+    m, _ = sim.physics(load_dataset()["Angle"].dt)
     d = mujoco.MjData(m)
     d.qpos[:] = sim.geometry.inverse(to_table(np.array([-20.0, 30.0])))  # a LASA point
     mujoco.mj_forward(m, d)
@@ -89,7 +92,6 @@ def main() -> None:
     args = ap.parse_args()
     workers = [int(w) for w in str(args.workers).split(",")]
     ds = load_dataset()
-    timestep = ArmSimulator().embodiment.timestep
     print(f"linear, shapes {args.shapes}, all 5 scenarios, batch {args.batch_size}")
     print(f"{'simulator':<14}{'workers':>8}{'trials':>8}{'trials/s':>10}{'steps/s':>12}"
           f"{'floor s':>9}{'sweep s':>9}{'ratio':>7}")
@@ -104,7 +106,7 @@ def main() -> None:
                     f"{steps / wall:>12.0f}")
             fl = math.nan
             if sim == "arm":
-                fl = floor_seconds(_physics_steps(df, ds, timestep), w)
+                fl = floor_seconds(_physics_steps(df, ds), w)
                 line += f"{fl:>9.2f}{wall:>9.2f}{wall / fl:>7.2f}"
             print(line, flush=True)
             times.append((w, wall, fl))

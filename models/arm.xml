@@ -65,15 +65,4 @@
     <velocity name="elbow" class="arm" joint="elbow" kv="5" forcerange="-10 10"
               ctrlrange="-3 3"/>
   </actuator>
-
-  <sensor>
-    <framepos name="pen_tip_pos" objtype="site" objname="pen_tip"/>
-    <framelinvel name="pen_tip_vel" objtype="site" objname="pen_tip"/>
-    <framepos name="elbow_pos" objtype="site" objname="elbow"/>
-    <framepos name="shoulder_pos" objtype="site" objname="shoulder"/>
-    <jointpos name="shoulder_q" joint="shoulder"/>
-    <jointpos name="elbow_q" joint="elbow"/>
-    <jointvel name="shoulder_qdot" joint="shoulder"/>
-    <jointvel name="elbow_qdot" joint="elbow"/>
-  </sensor>
 </mujoco>

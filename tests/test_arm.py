@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -14,6 +15,7 @@ from armbench.scenarios import PUSH_DURATION, draw_params
 from armbench.sim import get_simulator
 from armbench.sim.arm import ArmSimulator, servo_damping
 from armbench.sim.base import TargetSchedule, setup_trial
+from armbench.sim.embodiment import PRESETS
 from armbench.sim.ik import site_jacobian
 from armbench.sim.kinematic import KinematicSimulator
 from armbench.sim.workspace import SCALE, to_lasa, to_table
@@ -80,6 +82,35 @@ def test_closed_form_is_the_kinematic_simulator(lasa):
         expect = _kinematic_linear(method.k, shape.dt, s)
         assert len(expect) == len(o.trajectory)
         assert np.allclose(o.trajectory.pos, expect, atol=1e-9)
+
+
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+def test_closed_form_tip_is_mujocos_pen_tip_site(preset, lasa):
+    """The loop's pen tip (closed-form kinematics of qpos, qvel) is MuJoCo's site, to rounding."""
+    sim = ArmSimulator(preset)
+    m = sim.model
+    rng = np.random.default_rng(3)
+    K = 64
+    lo, hi = sim.geometry.lower, sim.geometry.upper
+    q = lo + (hi - lo) * rng.uniform(size=(K, 2))
+    qd = rng.uniform(-3.0, 3.0, size=(K, 2))
+    state = sim._begin(lasa["Angle"], _setups(lasa["Angle"], "none", [0] * K))
+    state.qpos[:], state.qvel[:] = q, qd
+    x, xdot = sim._observe(state)
+    d = mujoco.MjData(m)
+    site = m.site("pen_tip").id
+    for k in range(K):
+        d.qpos[:], d.qvel[:] = q[k], qd[k]
+        mujoco.mj_forward(m, d)
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)
+        jp = np.zeros((3, m.nv))
+        mujoco.mj_jacSite(m, d, jp, None, site)
+        assert np.abs(x[k] - to_lasa(d.site_xpos[site])).max() < 1e-9  # [mm]: 1e-12 m
+        assert np.abs(xdot[k] - vel[3:5] / SCALE).max() < 1e-9  # [mm/s]
+        assert np.abs(state.jac[k] - jp[:2]).max() < 1e-12  # [m/rad]
+        lever = d.site_xpos[site] - d.xipos[m.body("forearm").id]  # where a push's moment acts
+        assert np.abs(sim._lever(q[k : k + 1])[0] - lever).max() < 1e-12
 
 
 def test_linear_arm_path_stays_within_2_mm_of_the_kinematic_path(arm, lasa):

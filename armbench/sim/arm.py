@@ -1,19 +1,23 @@
 """The physics-grounded simulator: the method drives the pen tip of a MuJoCo two-link arm (SPEC §5).
 
 Every control period ``Δt`` (the shape's ``dt``) the loop of :mod:`armbench.sim.base` reads the
-pen tip of every arm (position and velocity sensors, mapped to LASA mm by
-:mod:`armbench.sim.workspace`), asks the method for velocities, and :meth:`ArmSimulator._advance`
+pen tip of every arm (mapped to LASA mm by :mod:`armbench.sim.workspace`), asks the method for
+velocities, and :meth:`ArmSimulator._advance`
 turns them into joint velocities by differential IK (:mod:`armbench.sim.ik`), sends those to the
 velocity servos, applies the perturbation forces, moves the target mocap body, and steps the
 physics ``max(2, ceil(Δt / timestep))`` equal substeps.
 
 The batch of K arms is a persistent :class:`mujoco.batch.Batch` (one ``MjData`` per arm, stepped
-in C on one thread: processes give parallelism). Each call steps only the arms still moving and
-computes the position and velocity stages at the new state, so the sensors describe the state the
-method reacts to (a persistent batch reuses those stages in its next step: ~5 % extra).
-Everything between calls is vectorized over the batch; the per-arm Python loop is the ``mink``
-solver's alone. Each arm's physics is that of an ``MjData`` stepped by itself, so a trial gives
-bit-identical arrays whatever else shares its batch.
+in C on one thread: processes give parallelism). Each call steps only the arms still moving; MuJoCo
+computes nothing after the last substep. The pen tip is read from the physics state the step
+leaves, the joint angles ``q`` and velocities ``q̇``, through the arm's closed-form kinematics
+(:meth:`~armbench.sim.workspace.ArmGeometry.forward`): the tip position, the Jacobian ``J`` and
+the tip velocity ``J q̇`` are the pen-tip site's position and velocity as MuJoCo computes them
+(``mj_forward``), to ~1e-15 m (``tests/test_arm.py`` checks them on every preset), at a tenth of
+the physics' cost of a forward pass and sensors. Everything between calls is vectorized over the
+batch; the per-arm Python loop is the ``mink`` solver's alone. Each arm's physics is that of an
+``MjData`` stepped by itself, so a trial gives bit-identical arrays whatever else shares its
+batch.
 
 Perturbations (SPEC §4.2, arm column):
 
@@ -40,6 +44,7 @@ mocap body and the target the method was given [LASA mm] (zero up to rounding).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import math
@@ -79,7 +84,6 @@ __all__ = ["MIN_SUBSTEPS", "ArmSimulator", "servo_damping"]
 MIN_SUBSTEPS = 2
 
 _PUSHED = ("push", "continuous-push")
-_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 _NONE = int(mujoco.mjtStage.mjSTAGE_NONE)
 
 
@@ -116,11 +120,14 @@ class _State:
     batch: Batch
     dt: float  # control period [s]
     nsub: int  # physics substeps per control period
-    sensordata: np.ndarray  # (K, nsensordata), live
-    xipos: np.ndarray  # (K, nbody, 3), live
+    qpos: np.ndarray  # (K, 2), live state rows
+    qvel: np.ndarray  # (K, 2), live state rows
     ctrl: np.ndarray  # (K, 2), live state rows
     xfrc: np.ndarray  # (K, nbody, 6), live state rows
     mocap: np.ndarray  # (K, nmocap, 3), live state rows
+    # the pen tip at the current state (set by _observe)
+    tip: np.ndarray  # (K, 2) world xy [m]
+    jac: np.ndarray  # (K, 2, 2) [m/rad]
     # perturbation forces
     force_from: np.ndarray  # (K,) [s]
     force_to: np.ndarray  # (K,) [s]
@@ -147,8 +154,8 @@ class ArmSimulator(Simulator):
             get_embodiment`).
 
     Attributes:
-        model: the compiled scene (its time step is set per shape: ``dt / n`` with
-            ``n = max(MIN_SUBSTEPS, ceil(dt / timestep))`` substeps).
+        model: the compiled scene, with the embodiment's own time step (the loop steps a copy:
+            :meth:`physics`).
         embodiment: the validated numbers (:class:`~armbench.sim.embodiment.Embodiment`).
         ik: the differential-IK solver.
         geometry: the arm's planar kinematics (closed-form IK for placing the arm).
@@ -174,15 +181,23 @@ class ArmSimulator(Simulator):
         self._kv = np.asarray(self.embodiment.kv, float)
         self._forearm = m.body("forearm").id
         self._target = m.body("target").mocapid[0]
-        adr = {m.sensor(i).name: int(m.sensor_adr[i]) for i in range(m.nsensor)}
-        self._tip = slice(adr["pen_tip_pos"], adr["pen_tip_pos"] + 3)
-        self._tipvel = slice(adr["pen_tip_vel"], adr["pen_tip_vel"] + 3)
-        self._elbow = slice(adr["elbow_pos"], adr["elbow_pos"] + 3)
-        self._shoulder = slice(adr["shoulder_pos"], adr["shoulder_pos"] + 3)
-        self._q = slice(adr["shoulder_q"], adr["shoulder_q"] + 2)
-        if adr["elbow_q"] != adr["shoulder_q"] + 1:
-            raise ConfigError("the arm model must list the elbow_q sensor right after shoulder_q")
+        # the forearm's centre of mass seen from the pen tip at q = 0, world frame [m] (_lever)
+        data = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, data)
+        self._com_from_tip = data.xipos[self._forearm] - data.site("pen_tip").xpos
+        self._physics = copy.copy(m)  # the model the batches step (its time step set per shape)
         self._nested = False
+
+    def physics(self, dt: float) -> tuple[mujoco.MjModel, int]:
+        """The model the loop steps for the control period ``dt`` [s], and its substeps per period.
+
+        The model is this simulator's own copy (of :attr:`model`) with the time step
+        ``dt / n`` for ``n = max(MIN_SUBSTEPS, ceil(dt / timestep))``; benchmarks time their
+        floor on it.
+        """
+        nsub = max(MIN_SUBSTEPS, math.ceil(dt / self.embodiment.timestep - 1e-9))
+        self._physics.opt.timestep = dt / nsub
+        return self._physics, nsub
 
     def config(self) -> dict[str, Any]:
         return {"sim": self.name, "embodiment": self.embodiment.name, "ik": self.ik.name}
@@ -228,9 +243,8 @@ class ArmSimulator(Simulator):
 
     # ---------------------------------------------------------------- hooks
     def _begin(self, shape: Shape, setups: Sequence[TrialSetup]) -> _State:
-        m, K = self.model, len(setups)
-        nsub = max(MIN_SUBSTEPS, math.ceil(shape.dt / self.embodiment.timestep - 1e-9))
-        m.opt.timestep = shape.dt / nsub
+        K = len(setups)
+        m, nsub = self.physics(shape.dt)
         batch = Batch(m, nsim=K, nthread=1, persistent=True)
         batch.reset(stage=_NONE)
 
@@ -245,23 +259,24 @@ class ArmSimulator(Simulator):
                 f"the LASA workspace is a disk of {WORKSPACE_RADIUS:g} mm around the target"
             )
         target = np.array([s.target for s in setups], float)
-        batch.bind("qpos")[:] = q
-        batch.bind("qvel")[:] = 0.0
+        qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
+        qpos[:], qvel[:] = q, 0.0
         mocap = batch.bind("mocap_pos")
         mocap[:, self._target, :2] = to_table(target)
         mocap[:, self._target, 2] = self.geometry.tip_height
-        batch.forward(stage=_VEL)
 
         inf = np.full(K, np.inf)
         state = _State(
             batch=batch,
             dt=shape.dt,
             nsub=nsub,
-            sensordata=batch.bind("sensordata"),
-            xipos=batch.bind("xipos"),
+            qpos=qpos,
+            qvel=qvel,
             ctrl=batch.bind("ctrl"),
             xfrc=batch.bind("xfrc_applied"),
             mocap=mocap,
+            tip=np.zeros((K, 2)),
+            jac=np.zeros((K, 2, 2)),
             force_from=inf.copy(),
             force_to=-inf,
             force_gain=np.zeros((K, 2)),
@@ -284,8 +299,14 @@ class ArmSimulator(Simulator):
         return state
 
     def _observe(self, state: _State) -> tuple[np.ndarray, np.ndarray]:
-        sd = state.sensordata
-        return to_lasa(sd[:, self._tip]), velocity_to_lasa(sd[:, self._tipvel])
+        # the pen tip's position and velocity at the state the last step left (module docstring)
+        elbow, state.tip = self.geometry.forward(state.qpos)
+        state.jac = site_jacobian(self.geometry.shoulder[None], elbow, state.tip)
+        J, qd = state.jac, state.qvel
+        tipvel = np.empty_like(state.tip)
+        tipvel[:, 0] = J[:, 0, 0] * qd[:, 0] + J[:, 0, 1] * qd[:, 1]
+        tipvel[:, 1] = J[:, 1, 0] * qd[:, 0] + J[:, 1, 1] * qd[:, 1]
+        return to_lasa(state.tip), velocity_to_lasa(tipvel)
 
     def _advance(
         self, state: _State, v: np.ndarray, t: float, active: np.ndarray, target: np.ndarray
@@ -296,22 +317,18 @@ class ArmSimulator(Simulator):
         ids = None if active.all() else np.flatnonzero(active).astype(np.int32)
         if ids is not None and ids.size == 0:
             return
-        dt, sd = state.dt, state.sensordata
-        tip = sd[:, self._tip]
-        jac = site_jacobian(sd[:, self._shoulder], sd[:, self._elbow], tip)
-        state.ctrl[:] = self.ik.solve(sd[:, self._q], jac, SCALE * v, dt)
+        state.ctrl[:] = self.ik.solve(state.qpos, state.jac, SCALE * v, state.dt)
         if state.pushed:
-            self._push(state, t, tip, jac, active)
+            self._push(state, t, active)
         if state.target_dirty:  # the loop moved the target in the last period: the mocap follows
             mocap = state.mocap[:, self._target]
             mocap[:, :2] = to_table(target)
             err = np.abs(to_lasa(mocap) - target).max(axis=1) * active
             np.maximum(state.target_error, err, out=state.target_error)
         state.target_dirty = state.moving and state.schedule.moves_at(t)
-        state.batch.step(ids=ids, nstep=state.nsub, stage=_VEL)
+        state.batch.step(ids=ids, nstep=state.nsub, stage=_NONE)
 
-    def _push(self, state: _State, t: float, tip: np.ndarray, jac: np.ndarray,
-              active: np.ndarray) -> None:
+    def _push(self, state: _State, t: float, active: np.ndarray) -> None:
         """Set the perturbation forces for the period from ``t`` (the period's mean force)."""
         dt = state.dt
         # a force acts on some arm in this period only inside the batch's window of forces
@@ -325,18 +342,32 @@ class ArmSimulator(Simulator):
         on = frac > 0
         starting = on & ~state.force_started & active
         if starting.any():
-            D = servo_damping(self._kv, jac[starting])
+            D = servo_damping(self._kv, state.jac[starting])
             g = state.force_gain[starting]
             state.force[starting] = D[:, :, 0] * g[:, :1] + D[:, :, 1] * g[:, 1:]
             state.force_started[starting] = True
         f = state.force * frac[:, None]  # (K, 2) [N]
-        r = tip - state.xipos[:, self._forearm]  # lever from the forearm's CoM (K, 3)
+        r = self._lever(state.qpos)  # (K, 3)
         w = state.xfrc[:, self._forearm]  # (K, 6), live
         w[:, :2] = f
         w[:, 3] = -r[:, 2] * f[:, 1]  # r × (fx, fy, 0)
         w[:, 4] = r[:, 2] * f[:, 0]
         w[:, 5] = r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]
         state.xfrc_dirty = True
+
+    def _lever(self, q: np.ndarray) -> np.ndarray:
+        """The pen tip seen from the forearm's centre of mass, world frame (K, 3) [m].
+
+        The forearm turns by ``q₁ + q₂`` about z, and the lever with it.
+        """
+        c0 = self._com_from_tip
+        angle = q[:, 0] + q[:, 1]
+        cos, sin = np.cos(angle), np.sin(angle)
+        r = np.empty((q.shape[0], 3))
+        r[:, 0] = -(cos * c0[0] - sin * c0[1])
+        r[:, 1] = -(sin * c0[0] + cos * c0[1])
+        r[:, 2] = -c0[2]
+        return r
 
     def _finish(self, state: _State, k: int, setup: TrialSetup) -> dict[str, Any]:
         scenario = setup.params.scenario

@@ -2,7 +2,7 @@
 
 Notation: ``q`` (K, 2) joint angles [rad]; ``J`` (K, 2, 2) the planar pen-tip Jacobian [m/rad],
 ``J[:, :, i] = z × (p_tip − p_anchor_i)`` — exactly MuJoCo's site Jacobian of a chain of hinges
-about z (``mj_jacSite``), computed here from the sensed anchor and tip positions; ``ẋ`` (K, 2)
+about z (``mj_jacSite``), computed here from the anchor and tip positions; ``ẋ`` (K, 2)
 the desired pen-tip velocity [m/s]; ``Δt`` the control period [s]; ``λ`` the damping [m].
 
 - :class:`DampedLeastSquares` (``dls``): ``q̇ = Jᵀ (J Jᵀ + λ² I)⁻¹ ẋ``, written out for 2 × 2 so
