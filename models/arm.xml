@@ -21,8 +21,8 @@
   </option>
 
   <!-- 16 KiB of arena and stack per MjData: the arm uses ~1.1 KiB and ~0.5 KiB with both joint
-       limits active (tests/test_model.py checks the headroom). A small MjData keeps a batch of
-       hundreds of arms in cache: 256K made the sweep ~10 % slower. -->
+       limits active (tests/test_model.py checks the headroom), and a small MjData stays in
+       cache. -->
   <size memory="16K"/>
 
   <default>

@@ -2,22 +2,24 @@
 
 Every control period ``Δt`` (the shape's ``dt``) the loop of :mod:`armbench.sim.base` reads the
 pen tip of every arm (mapped to LASA mm by :mod:`armbench.sim.workspace`), asks the method for
-velocities, and :meth:`ArmSimulator._advance`
-turns them into joint velocities by differential IK (:mod:`armbench.sim.ik`), sends those to the
-velocity servos, applies the perturbation forces, moves the target mocap body, and steps the
-physics ``max(2, ceil(Δt / timestep))`` equal substeps.
+velocities, and :meth:`ArmSimulator._advance` turns them into joint velocities by differential IK
+(:mod:`armbench.sim.ik`), sends those to the velocity servos, applies the perturbation forces,
+moves the target mocap body, and steps the physics ``max(2, ceil(Δt / timestep))`` equal
+substeps.
 
-The batch of K arms is a persistent :class:`mujoco.batch.Batch` (one ``MjData`` per arm, stepped
-in C on one thread: processes give parallelism). Each call steps only the arms still moving; MuJoCo
-computes nothing after the last substep. The pen tip is read from the physics state the step
-leaves, the joint angles ``q`` and velocities ``q̇``, through the arm's closed-form kinematics
-(:meth:`~armbench.sim.workspace.ArmGeometry.forward`): the tip position, the Jacobian ``J`` and
-the tip velocity ``J q̇`` are the pen-tip site's position and velocity as MuJoCo computes them
-(``mj_forward``), to ~1e-15 m (``tests/test_arm.py`` checks them on every preset), at a tenth of
-the physics' cost of a forward pass and sensors. Everything between calls is vectorized over the
-batch; the per-arm Python loop is the ``mink`` solver's alone. Each arm's physics is that of an
-``MjData`` stepped by itself, so a trial gives bit-identical arrays whatever else shares its
-batch.
+The batch of K arms is a :class:`mujoco.batch.Batch`: each arm is a row of physics state, and
+every call loads the rows of the arms still moving, one after the other, into one ``MjData``,
+steps them in C on one thread (processes give parallelism) and saves them back. MuJoCo computes
+nothing after the last substep: the loop reads only state, and the pen tip from the joint angles
+``q`` and velocities ``q̇`` through the arm's closed-form kinematics
+(:meth:`~armbench.sim.workspace.ArmGeometry.kinematics`). Its tip position, Jacobian ``J`` and tip
+velocity ``J q̇`` are the pen-tip site's position and velocity as MuJoCo computes them
+(``mj_forward``), to ~1e-15 m (``tests/test_arm.py`` checks them on every preset). Skipping the
+forward pass and the sensors after each step, and sharing one ``MjData`` (which stays in cache)
+instead of keeping one per arm, makes a control step ~25 % cheaper. Everything between calls is
+vectorized over the batch; the per-arm Python loop is the ``mink`` solver's alone. Each arm's
+physics is that of an ``MjData`` stepped by itself, so a trial gives bit-identical arrays whatever
+else shares its batch.
 
 Perturbations (SPEC §4.2, arm column):
 
@@ -67,7 +69,7 @@ from armbench.sim.base import (
     TrialSetup,
 )
 from armbench.sim.embodiment import embodiment_xml, load_embodiment
-from armbench.sim.ik import IKSolver, make_ik, site_jacobian
+from armbench.sim.ik import IKSolver, make_ik
 from armbench.sim.workspace import (
     SCALE,
     WORKSPACE_RADIUS,
@@ -125,7 +127,8 @@ class _State:
     ctrl: np.ndarray  # (K, 2), live state rows
     xfrc: np.ndarray  # (K, nbody, 6), live state rows
     mocap: np.ndarray  # (K, nmocap, 3), live state rows
-    # the pen tip at the current state (set by _observe)
+    # the arm at the current state (set by _observe)
+    q: np.ndarray  # (K, 2) joint angles [rad]
     tip: np.ndarray  # (K, 2) world xy [m]
     jac: np.ndarray  # (K, 2, 2) [m/rad]
     # perturbation forces
@@ -245,7 +248,7 @@ class ArmSimulator(Simulator):
     def _begin(self, shape: Shape, setups: Sequence[TrialSetup]) -> _State:
         K = len(setups)
         m, nsub = self.physics(shape.dt)
-        batch = Batch(m, nsim=K, nthread=1, persistent=True)
+        batch = Batch(m, nsim=K, nthread=1)
         batch.reset(stage=_NONE)
 
         start = np.array([s.start for s in setups], float)
@@ -275,6 +278,7 @@ class ArmSimulator(Simulator):
             ctrl=batch.bind("ctrl"),
             xfrc=batch.bind("xfrc_applied"),
             mocap=mocap,
+            q=q,
             tip=np.zeros((K, 2)),
             jac=np.zeros((K, 2, 2)),
             force_from=inf.copy(),
@@ -300,12 +304,8 @@ class ArmSimulator(Simulator):
 
     def _observe(self, state: _State) -> tuple[np.ndarray, np.ndarray]:
         # the pen tip's position and velocity at the state the last step left (module docstring)
-        elbow, state.tip = self.geometry.forward(state.qpos)
-        state.jac = site_jacobian(self.geometry.shoulder[None], elbow, state.tip)
-        J, qd = state.jac, state.qvel
-        tipvel = np.empty_like(state.tip)
-        tipvel[:, 0] = J[:, 0, 0] * qd[:, 0] + J[:, 0, 1] * qd[:, 1]
-        tipvel[:, 1] = J[:, 1, 0] * qd[:, 0] + J[:, 1, 1] * qd[:, 1]
+        state.q = state.qpos.copy()
+        state.tip, state.jac, tipvel = self.geometry.kinematics(state.q, state.qvel)
         return to_lasa(state.tip), velocity_to_lasa(tipvel)
 
     def _advance(
@@ -317,7 +317,7 @@ class ArmSimulator(Simulator):
         ids = None if active.all() else np.flatnonzero(active).astype(np.int32)
         if ids is not None and ids.size == 0:
             return
-        state.ctrl[:] = self.ik.solve(state.qpos, state.jac, SCALE * v, state.dt)
+        state.ctrl[:] = self.ik.solve(state.q, state.jac, SCALE * v, state.dt)
         if state.pushed:
             self._push(state, t, active)
         if state.target_dirty:  # the loop moved the target in the last period: the mocap follows
@@ -347,7 +347,7 @@ class ArmSimulator(Simulator):
             state.force[starting] = D[:, :, 0] * g[:, :1] + D[:, :, 1] * g[:, 1:]
             state.force_started[starting] = True
         f = state.force * frac[:, None]  # (K, 2) [N]
-        r = self._lever(state.qpos)  # (K, 3)
+        r = self._lever(state.q)  # (K, 3)
         w = state.xfrc[:, self._forearm]  # (K, 6), live
         w[:, :2] = f
         w[:, 3] = -r[:, 2] * f[:, 1]  # r × (fx, fy, 0)

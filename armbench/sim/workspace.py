@@ -140,6 +140,45 @@ class ArmGeometry:
         tip = elbow + l2 * np.stack([np.cos(b), np.sin(b)], axis=-1)
         return elbow, tip
 
+    def kinematics(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pen tip, its Jacobian and its velocity for a batch of arm states, in closed form.
+
+        ``J[:, :, i] = z × (tip − anchor_i)``, MuJoCo's site Jacobian of the pen tip (``mj_jacSite``,
+        rows x, y); the tip velocity is ``J q̇``.
+
+        Args:
+            q: joint angles (K, 2) [rad].
+            qdot: joint velocities (K, 2) [rad/s].
+
+        Returns:
+            ``tip`` (K, 2) world xy [m], ``J`` (K, 2, 2) [m/rad], ``tip velocity`` (K, 2) [m/s].
+        """
+        q = np.ascontiguousarray(q, dtype=float)
+        qdot = np.ascontiguousarray(qdot, dtype=float)
+        (l1, l2), (phi1, phi2) = self.lengths, self.offsets
+        a = q[:, 0] + phi1
+        b = a + (q[:, 1] + phi2)
+        r2 = np.empty((2, len(q)))  # elbow anchor → tip: l₂ (cos b, sin b)
+        np.cos(b, out=r2[0])
+        np.sin(b, out=r2[1])
+        r2 *= l2
+        r1 = np.empty((2, len(q)))  # shoulder → tip
+        np.cos(a, out=r1[0])
+        np.sin(a, out=r1[1])
+        r1 *= l1
+        r1 += r2
+        jac = np.empty((len(q), 2, 2))
+        jac[:, 0, 0], jac[:, 1, 0] = -r1[1], r1[0]
+        jac[:, 0, 1], jac[:, 1, 1] = -r2[1], r2[0]
+        tip = np.empty((len(q), 2))
+        tip[:, 0] = r1[0] + self.shoulder[0]
+        tip[:, 1] = r1[1] + self.shoulder[1]
+        qd1, qd2 = qdot[:, 0], qdot[:, 1]
+        vel = np.empty((len(q), 2))
+        vel[:, 0] = jac[:, 0, 0] * qd1 + jac[:, 0, 1] * qd2
+        vel[:, 1] = jac[:, 1, 0] * qd1 + jac[:, 1, 1] * qd2
+        return tip, jac, vel
+
     def inverse(self, p: np.ndarray) -> np.ndarray:
         """Closed-form IK: joint angles (..., 2) [rad] that put the pen tip on ``p`` (..., 2) [m].
 
