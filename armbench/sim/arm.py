@@ -129,8 +129,7 @@ class _State:
     mocap: np.ndarray  # (K, nmocap, 3), live state rows
     # the arm at the current state (set by _observe)
     q: np.ndarray  # (K, 2) joint angles [rad]
-    tip: np.ndarray  # (K, 2) world xy [m]
-    jac: np.ndarray  # (K, 2, 2) [m/rad]
+    jac: np.ndarray  # (K, 2, 2) pen-tip Jacobians [m/rad]
     # perturbation forces
     force_from: np.ndarray  # (K,) [s]
     force_to: np.ndarray  # (K,) [s]
@@ -279,7 +278,6 @@ class ArmSimulator(Simulator):
             xfrc=batch.bind("xfrc_applied"),
             mocap=mocap,
             q=q,
-            tip=np.zeros((K, 2)),
             jac=np.zeros((K, 2, 2)),
             force_from=inf.copy(),
             force_to=-inf,
@@ -305,8 +303,8 @@ class ArmSimulator(Simulator):
     def _observe(self, state: _State) -> tuple[np.ndarray, np.ndarray]:
         # the pen tip's position and velocity at the state the last step left (module docstring)
         state.q = state.qpos.copy()
-        state.tip, state.jac, tipvel = self.geometry.kinematics(state.q, state.qvel)
-        return to_lasa(state.tip), velocity_to_lasa(tipvel)
+        tip, state.jac, tipvel = self.geometry.kinematics(state.q, state.qvel)
+        return to_lasa(tip), velocity_to_lasa(tipvel)
 
     def _advance(
         self, state: _State, v: np.ndarray, t: float, active: np.ndarray, target: np.ndarray
