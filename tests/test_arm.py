@@ -329,6 +329,14 @@ def test_config_and_construction_errors():
         ArmSimulator(overrides={"timestep": 0})
 
 
+def test_the_loop_steps_its_own_copy_with_equal_substeps_per_control_period():
+    sim = ArmSimulator(overrides={"timestep": 0.001})
+    m, nsub = sim.physics(0.0035)
+    assert nsub == 4 and math.isclose(m.opt.timestep, 0.0035 / 4)
+    assert sim.physics(0.0015)[1] == 2  # never fewer than MIN_SUBSTEPS
+    assert m is not sim.model and sim.model.opt.timestep == 0.001
+
+
 def test_run_trial_on_the_arm():
     trial = pytest.importorskip("armbench.trial")
     try:
