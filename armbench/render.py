@@ -76,7 +76,6 @@ from armbench.scenarios import PROTOCOL_VERSION
 from armbench.sim import get_simulator
 from armbench.sim.arm import ArmSimulator, servo_damping
 from armbench.sim.embodiment import Embodiment, build_model, get_embodiment, parse_overrides
-from armbench.sim.ik import site_jacobian
 from armbench.sim.workspace import SCALE, ArmGeometry, to_lasa, to_table
 from armbench.trial import KEY_COLUMNS, TrialKey, TrialResult, run_trial
 
@@ -283,8 +282,8 @@ def _pushes(result: TrialResult, t: np.ndarray, qpos: np.ndarray, geometry: ArmG
     if on.size == 0:
         return out, "N"
     k0 = int(on[0])
-    elbow, tip = geometry.forward(qpos[k0 : k0 + 1])
-    jac = site_jacobian(geometry.shoulder[None], elbow, tip)  # (1, 2, 2)
+    q = qpos[k0 : k0 + 1]
+    _, jac, _ = geometry.kinematics(q, np.zeros_like(q))  # (1, 2, 2), as the simulator's
     D = servo_damping(np.asarray(emb.kv, float), jac)[0]
     gain = (SCALE * p["amplitude"] * u / p["duration"] if scenario == "push"
             else SCALE * p["speed"] * u)

@@ -37,21 +37,20 @@ from armbench.sweep.plan import DEFAULT_BATCH_SIZE
 from armbench.sweep.store import Store
 
 
-def _physics_steps(df, ds) -> int:
-    sim = ArmSimulator()
+def _physics_steps(sim: ArmSimulator, df, ds) -> int:
     total = 0
     for shape, n in df.groupby("shape")["n_steps"].sum().items():
         total += int(n) * sim.physics(ds[shape].dt)[1]
     return total
 
 
-def floor_seconds(steps: int, threads: int, batch: int = 64) -> float:
-    """Wall time of ``steps`` open-loop physics steps of the default arm in ``mujoco.rollout``.
+def floor_seconds(sim: ArmSimulator, dt: float, steps: int, threads: int, batch: int = 64) -> float:
+    """Wall time of ``steps`` open-loop physics steps of the arm in ``mujoco.rollout``.
 
-    The model is the one the arm simulator steps (:meth:`ArmSimulator.physics`).
+    The model is the one the arm simulator steps for the control period ``dt``
+    (:meth:`ArmSimulator.physics`).
     """
-    sim = ArmSimulator()
-    m, _ = sim.physics(load_dataset()["Angle"].dt)
+    m, _ = sim.physics(dt)
     d = mujoco.MjData(m)
     d.qpos[:] = sim.geometry.inverse(to_table(np.array([-20.0, 30.0])))  # a LASA point
     mujoco.mj_forward(m, d)
@@ -92,6 +91,7 @@ def main() -> None:
     args = ap.parse_args()
     workers = [int(w) for w in str(args.workers).split(",")]
     ds = load_dataset()
+    arm = ArmSimulator()  # the default arm, whose physics the floor steps
     print(f"linear, shapes {args.shapes}, all 5 scenarios, batch {args.batch_size}")
     print(f"{'simulator':<14}{'workers':>8}{'trials':>8}{'trials/s':>10}{'steps/s':>12}"
           f"{'floor s':>9}{'sweep s':>9}{'ratio':>7}")
@@ -106,7 +106,8 @@ def main() -> None:
                     f"{steps / wall:>12.0f}")
             fl = math.nan
             if sim == "arm":
-                fl = floor_seconds(_physics_steps(df, ds), w)
+                dt = ds[df["shape"].iloc[0]].dt
+                fl = floor_seconds(arm, dt, _physics_steps(arm, df, ds), w)
                 line += f"{fl:>9.2f}{wall:>9.2f}{wall / fl:>7.2f}"
             print(line, flush=True)
             times.append((w, wall, fl))
